@@ -1,0 +1,29 @@
+#pragma once
+// The dynamic noise correction of the paper (section III-A): every point P_i becomes the
+// centroid of the points P_j of the input cloud with
+//   |P_j - P_i| <= radius, |y_j - y_i| <= y_limit and |z_j - z_i| <= z_limit,
+// P_i itself included, so a point without other neighbours keeps its place. With infinite
+// y and z limits this is the previous method (the sphere alone).
+#include <cstddef>
+#include <cstdint>
+
+#include "sprintblur/cloud.hpp"
+#include "sprintblur/neighbor_index.hpp"
+
+namespace sprintblur {
+
+struct CorrectionRegion {
+  double radius = 0.0;   // r_t, metres, >= 0 (may be +inf)
+  double y_limit = 0.0;  // y_t, metres, >= 0 (may be +inf)
+  double z_limit = 0.0;  // z_t, metres, >= 0 (may be +inf)
+};
+
+// Throws std::invalid_argument for a negative or NaN radius or limit.
+void validate_region(const CorrectionRegion& region);
+
+// Writes the corrected cloud (index.size() x 3, row-major) to `out`, which must not alias the
+// input. If `neighbour_counts` is given, it receives n for every point (>= 1, itself included).
+void constrained_centroid(const NeighborIndex& index, const CorrectionRegion& region, double* out,
+                          std::uint32_t* neighbour_counts = nullptr, int threads = 1);
+
+}  // namespace sprintblur

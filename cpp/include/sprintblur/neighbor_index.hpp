@@ -1,0 +1,107 @@
+#pragma once
+// A 3-D kd-tree over a CloudView (nanoflann): k-nearest, radius and axis-aligned box queries.
+// The index borrows the cloud; the cloud must outlive it. Queries are const and thread-safe.
+#include <cstddef>
+#include <memory>
+#include <type_traits>
+#include <utility>
+#include <vector>
+
+#include <nanoflann.hpp>
+
+#include "sprintblur/cloud.hpp"
+
+namespace sprintblur {
+
+class NeighborIndex {
+ public:
+  explicit NeighborIndex(CloudView cloud, std::size_t leaf_size = 12);
+  ~NeighborIndex();
+  NeighborIndex(const NeighborIndex&) = delete;
+  NeighborIndex& operator=(const NeighborIndex&) = delete;
+
+  std::size_t size() const { return cloud_.size; }
+  const CloudView& cloud() const { return cloud_; }
+
+  // The k nearest points of q, nearest first (a point of the cloud finds itself at distance 0).
+  // Writes up to k indices and squared distances; returns how many were written.
+  std::size_t knn(const double* q, std::size_t k, std::size_t* indices, double* sq_dists) const;
+
+  // All points with squared distance <= r * r, as (index, squared distance), unsorted.
+  void radius(const double* q, double r, std::vector<std::pair<std::size_t, double>>& out) const;
+
+  // Calls visit(i) for every point i with lo[a] <= p[a] <= hi[a] on all three axes.
+  template <class Visit>
+  void for_each_in_box(const double lo[3], const double hi[3], Visit&& visit) const;
+
+ private:
+  struct Adaptor {
+    CloudView cloud;
+    std::size_t kdtree_get_point_count() const { return cloud.size; }
+    double kdtree_get_pt(std::size_t i, std::size_t axis) const {
+      return cloud.coord(i, static_cast<int>(axis));
+    }
+    template <class BBox>
+    bool kdtree_get_bbox(BBox&) const { return false; }
+  };
+  using Tree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<double, Adaptor>,
+                                                   Adaptor, 3, std::size_t>;
+
+  CloudView cloud_;
+  Adaptor adaptor_;
+  std::unique_ptr<Tree> tree_;
+};
+
+// nanoflann renamed its public tree members in 1.5.0; the traversal below needs them.
+#if NANOFLANN_VERSION >= 0x150
+#define SPRINTBLUR_NF_ROOT(tree) ((tree).root_node_)
+#define SPRINTBLUR_NF_VIND(tree) ((tree).vAcc_)
+#else
+#define SPRINTBLUR_NF_ROOT(tree) ((tree).root_node)
+#define SPRINTBLUR_NF_VIND(tree) ((tree).vAcc)
+#endif
+
+template <class Visit>
+void NeighborIndex::for_each_in_box(const double lo[3], const double hi[3], Visit&& visit) const {
+  if (!tree_ || cloud_.size == 0) return;
+  using NodePtr = std::decay_t<decltype(SPRINTBLUR_NF_ROOT(*tree_))>;
+  const auto& vind = SPRINTBLUR_NF_VIND(*tree_);
+  // A balanced tree of any size we handle is far shallower than 64; deep, lopsided trees from
+  // adversarial data spill over into the heap.
+  NodePtr fixed[64];
+  std::vector<NodePtr> spill;
+  std::size_t top = 0;
+  auto push = [&](NodePtr node) {
+    if (top < 64) {
+      fixed[top] = node;
+    } else {
+      if (spill.size() < top - 63) spill.resize(top - 63);
+      spill[top - 64] = node;
+    }
+    ++top;
+  };
+  auto pop = [&]() -> NodePtr {
+    --top;
+    return top < 64 ? fixed[top] : spill[top - 64];
+  };
+  push(SPRINTBLUR_NF_ROOT(*tree_));
+  while (top > 0) {
+    NodePtr node = pop();
+    if (node->child1 == nullptr && node->child2 == nullptr) {
+      for (std::size_t k = node->node_type.lr.left; k < node->node_type.lr.right; ++k) {
+        const std::size_t i = vind[k];
+        const double* p = cloud_.point(i);
+        if (p[0] >= lo[0] && p[0] <= hi[0] && p[1] >= lo[1] && p[1] <= hi[1] && p[2] >= lo[2] &&
+            p[2] <= hi[2])
+          visit(i);
+      }
+      continue;
+    }
+    const int axis = node->node_type.sub.divfeat;
+    // divlow is the largest coordinate on the low side, divhigh the smallest on the high side.
+    if (hi[axis] >= node->node_type.sub.divhigh) push(node->child2);
+    if (lo[axis] <= node->node_type.sub.divlow) push(node->child1);
+  }
+}
+
+}  // namespace sprintblur

@@ -1,0 +1,66 @@
+#include "sprintblur/correction.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+#include "sprintblur/parallel.hpp"
+
+namespace sprintblur {
+
+void validate_region(const CorrectionRegion& region) {
+  auto check = [](double v, const char* name) {
+    if (std::isnan(v) || v < 0.0)
+      throw std::invalid_argument(std::string(name) + " must be >= 0 (inf allowed), got " +
+                                  std::to_string(v));
+  };
+  check(region.radius, "r_t");
+  check(region.y_limit, "y_t");
+  check(region.z_limit, "z_t");
+}
+
+void constrained_centroid(const NeighborIndex& index, const CorrectionRegion& region, double* out,
+                          std::uint32_t* neighbour_counts, int threads) {
+  validate_region(region);
+  const CloudView& cloud = index.cloud();
+  const double r2 = region.radius * region.radius;
+  // The region lies inside the box x +- r, y +- min(r, y_t), z +- min(r, z_t): query that box,
+  // which stays small when y_t and z_t are, then apply the exact tests.
+  const double half[3] = {region.radius, std::min(region.radius, region.y_limit),
+                          std::min(region.radius, region.z_limit)};
+  parallel_for(cloud.size, threads, 2048, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t i = begin; i < end; ++i) {
+      const double* p = cloud.point(i);
+      double lo[3], hi[3];
+      for (int a = 0; a < 3; ++a) {
+        // Widen the pruning box by a relative hair so rounding in p +- h never drops a point
+        // that the exact test below would accept.
+        const double pad = half[a] + 1e-12 * (std::fabs(p[a]) + half[a]);
+        lo[a] = p[a] - pad;
+        hi[a] = p[a] + pad;
+      }
+      double sx = 0.0, sy = 0.0, sz = 0.0;
+      std::uint32_t count = 0;
+      index.for_each_in_box(lo, hi, [&](std::size_t j) {
+        const double* q = cloud.point(j);
+        const double dx = q[0] - p[0], dy = q[1] - p[1], dz = q[2] - p[2];
+        if (std::fabs(dy) <= region.y_limit && std::fabs(dz) <= region.z_limit &&
+            dx * dx + dy * dy + dz * dz <= r2) {
+          sx += q[0];
+          sy += q[1];
+          sz += q[2];
+          ++count;
+        }
+      });
+      // count >= 1 always: P_i passes its own tests.
+      const double c = static_cast<double>(count);
+      out[3 * i + 0] = sx / c;
+      out[3 * i + 1] = sy / c;
+      out[3 * i + 2] = sz / c;
+      if (neighbour_counts) neighbour_counts[i] = count;
+    }
+  });
+}
+
+}  // namespace sprintblur

@@ -1,0 +1,1 @@
+#include "sprintblur/grouping.hpp"
