@@ -1,0 +1,1 @@
+"""Subcommands of the ``sprintblur`` CLI, one module each, discovered by ``sprintblur.cli``."""

@@ -1,0 +1,91 @@
+"""Parameters of the processing chain, with the paper's values as defaults."""
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+CURVE_FORMS = ("sprint", "polynomial")
+DISPLACEMENT_COMPONENTS = ("x", "3d")
+METHODS = ("none", "sor", "previous", "proposed")
+
+
+@dataclass(frozen=True)
+class ChainConfig:
+    """Everything the chain frames -> SOR -> correction needs; metres and seconds."""
+
+    frame_duration: float = 0.05          # paper, III-B: 50 ms frames
+    sor_k: int = 10                       # paper, III-B: k = 10
+    sor_std_ratio: float = 2.0            # paper, III-B: l = 2.0
+    sor_definition: str = "pcl"           # see statistical_outlier_mask
+    curve: str = "sprint"                 # form of the displacement curve (Fig. 2)
+    poly_degree: int = 3                  # for curve="polynomial"
+    displacement_component: str = "x"     # what r_t follows: |dx| (paper) or the 3-D step
+    r_scale: float = 1.0                  # r_t = r_scale * curve(t)
+    r_min: float = 0.01                   # floor of r_t: below it the correction is a no-op
+    head_min_height: float = 0.2          # head region starts this far above the centroid
+    head_radius: float = 0.6              # and lies within this horizontal distance of it
+    smoothing_window: int = 5             # moving average over the head's |dy|, |dz| (frames)
+    threshold_floor: float = 0.02         # y_t, z_t never below the sensor's 2 cm precision
+    drop_sparse_frames: bool = False      # drop frames too small for SOR instead of failing
+    threads: int = 0                      # 0 = all cores
+    extra: dict = field(default_factory=dict, compare=False)
+
+    def __post_init__(self):
+        def positive(name):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
+
+        def nonnegative(name):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
+
+        for name in ("frame_duration", "sor_std_ratio", "r_scale", "head_radius"):
+            positive(name)
+        for name in ("r_min", "threshold_floor", "head_min_height"):
+            nonnegative(name)
+        for name in ("sor_k", "poly_degree", "smoothing_window"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
+        if self.sor_definition not in ("pcl", "open3d"):
+            raise ValueError(f"sor_definition must be 'pcl' or 'open3d', got {self.sor_definition!r}")
+        if self.curve not in CURVE_FORMS:
+            raise ValueError(f"curve must be one of {CURVE_FORMS}, got {self.curve!r}")
+        if self.displacement_component not in DISPLACEMENT_COMPONENTS:
+            raise ValueError(f"displacement_component must be one of {DISPLACEMENT_COMPONENTS}, "
+                             f"got {self.displacement_component!r}")
+        if isinstance(self.threads, bool) or not isinstance(self.threads, int) or self.threads < 0:
+            raise ValueError(f"threads must be an integer >= 0, got {self.threads!r}")
+
+    def replace(self, **changes) -> "ChainConfig":
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d.pop("extra")
+        return d
+
+    @classmethod
+    def from_dict(cls, values: dict) -> "ChainConfig":
+        known = {f.name for f in dataclasses.fields(cls)} - {"extra"}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ValueError(f"unknown chain parameter(s): {', '.join(unknown)}")
+        return cls(**values)
+
+    @classmethod
+    def from_file(cls, path) -> "ChainConfig":
+        """Read a JSON file of parameter names and values."""
+        path = Path(path)
+        try:
+            values = json.loads(path.read_text())
+        except json.JSONDecodeError as e:
+            raise ValueError(f"{path}: not valid JSON ({e})") from None
+        if not isinstance(values, dict):
+            raise ValueError(f"{path}: expected a JSON object of parameters")
+        return cls.from_dict(values)

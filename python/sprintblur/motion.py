@@ -1,0 +1,138 @@
+"""The runner's forward motion: centroid track, per-frame displacement and its fitted curve.
+
+The paper (III-A-1, Fig. 2) takes r_t from a curve fitted to the displacement of the body
+centroid between consecutive frames. Two curve forms are offered:
+
+* ``"sprint"``: the sprint model v(t) = v_max (1 - exp(-(t - t_s) / tau)) for t > t_s, whose
+  displacement over one frame of length D centred on t is x(t + D/2) - x(t - D/2) with
+  x(t) = v_max (t' - tau (1 - exp(-t' / tau))), t' = max(t - t_s, 0);
+* ``"polynomial"``: a least-squares polynomial in t.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import curve_fit
+
+
+def centroid_track(frames) -> np.ndarray:
+    """(F, 3) centroid of every frame; NaN rows for empty frames."""
+    out = np.full((len(frames), 3), np.nan)
+    for k, pts in enumerate(frames):
+        pts = getattr(pts, "points", pts)
+        if len(pts):
+            out[k] = np.asarray(pts, dtype=np.float64).mean(axis=0)
+    return out
+
+
+@dataclass(frozen=True)
+class Displacement:
+    """Displacement of the centroid from frame k to frame k + 1, stamped at the mid time."""
+
+    t: np.ndarray       # (F-1,) (t_ref[k] + t_ref[k+1]) / 2
+    step: np.ndarray    # (F-1, 3) c[k+1] - c[k]
+
+    @property
+    def x(self) -> np.ndarray:
+        return np.abs(self.step[:, 0])
+
+    @property
+    def norm(self) -> np.ndarray:
+        return np.linalg.norm(self.step, axis=1)
+
+    def component(self, name: str) -> np.ndarray:
+        if name == "x":
+            return self.x
+        if name == "3d":
+            return self.norm
+        raise ValueError(f"displacement component must be 'x' or '3d', got {name!r}")
+
+
+def frame_displacement(centroids, t_ref) -> Displacement:
+    """Inter-frame displacement of a centroid track; frames with a NaN centroid are skipped."""
+    c = np.asarray(centroids, dtype=np.float64)
+    t = np.asarray(t_ref, dtype=np.float64)
+    if c.ndim != 2 or c.shape[1] != 3 or t.shape != (c.shape[0],):
+        raise ValueError(f"need (F, 3) centroids and (F,) times, got {c.shape} and {t.shape}")
+    ok = np.isfinite(c).all(axis=1)
+    c, t = c[ok], t[ok]
+    if c.shape[0] < 2:
+        raise ValueError("the displacement needs at least two frames with points")
+    return Displacement(0.5 * (t[1:] + t[:-1]), np.diff(c, axis=0))
+
+
+def sprint_distance(t, v_max, tau, t_start):
+    """Distance run by time t under v(t) = v_max (1 - exp(-(t - t_start)/tau))."""
+    s = np.maximum(np.asarray(t, dtype=np.float64) - t_start, 0.0)
+    return v_max * (s - tau * (-np.expm1(-s / tau)))
+
+
+@dataclass(frozen=True)
+class DisplacementCurve:
+    """A fitted curve of displacement per frame over time; call it with times."""
+
+    form: str
+    params: dict
+    frame_duration: float
+    rms_residual: float
+    t_range: tuple = field(default=(-np.inf, np.inf))
+
+    def __call__(self, t) -> np.ndarray:
+        t = np.asarray(t, dtype=np.float64)
+        if self.form == "sprint":
+            p = self.params
+            half = 0.5 * self.frame_duration
+            return (sprint_distance(t + half, p["v_max"], p["tau"], p["t_start"])
+                    - sprint_distance(t - half, p["v_max"], p["tau"], p["t_start"]))
+        # Outside the fitted range a polynomial runs away: hold its end values instead.
+        tc = np.clip(t, *self.t_range)
+        return np.polynomial.Polynomial(self.params["coef"])(tc)
+
+
+def fit_displacement_curve(t, displacement, form: str = "sprint", frame_duration: float = 0.05,
+                           poly_degree: int = 3) -> DisplacementCurve:
+    """Fit the displacement-per-frame curve of Fig. 2 to samples (t, displacement)."""
+    t = np.asarray(t, dtype=np.float64)
+    d = np.asarray(displacement, dtype=np.float64)
+    if t.shape != d.shape or t.ndim != 1:
+        raise ValueError(f"t and displacement must be 1-D of one length, got {t.shape} and {d.shape}")
+    ok = np.isfinite(t) & np.isfinite(d)
+    t, d = t[ok], d[ok]
+    if form == "polynomial":
+        if t.size < poly_degree + 1:
+            raise ValueError(f"a degree-{poly_degree} polynomial needs {poly_degree + 1} samples, got {t.size}")
+        poly = np.polynomial.Polynomial.fit(t, d, poly_degree).convert()
+        resid = d - poly(t)
+        return DisplacementCurve("polynomial", {"coef": poly.coef.tolist()}, frame_duration,
+                                 float(np.sqrt(np.mean(resid ** 2))), (float(t.min()), float(t.max())))
+    if form != "sprint":
+        raise ValueError(f"curve form must be 'sprint' or 'polynomial', got {form!r}")
+    if t.size < 3:
+        raise ValueError(f"the sprint curve has 3 parameters and needs at least 3 samples, got {t.size}")
+
+    def model(tt, v_max, tau, t_start):
+        half = 0.5 * frame_duration
+        return sprint_distance(tt + half, v_max, tau, t_start) - sprint_distance(tt - half, v_max, tau, t_start)
+
+    # Start from the top speed seen and a typical sprinter's tau (field notes: 1.0-1.4 s).
+    top = float(np.percentile(d, 95)) / frame_duration
+    span = float(t.max() - t.min())
+    p0 = [max(top, 0.1), 1.2, float(t.min()) - 0.05]
+    lower = [0.0, 0.05, float(t.min()) - max(span, 1.0)]
+    upper = [max(4.0 * top, 1.0), 20.0, float(t.max())]
+    p0 = np.clip(p0, np.add(lower, 1e-9), np.subtract(upper, 1e-9))
+    try:
+        params, _ = curve_fit(model, t, d, p0=p0, bounds=(lower, upper), maxfev=20000)
+    except RuntimeError as e:
+        raise ValueError(f"the sprint curve did not fit the displacement samples: {e}") from None
+    resid = d - model(t, *params)
+    return DisplacementCurve("sprint", {"v_max": float(params[0]), "tau": float(params[1]),
+                                        "t_start": float(params[2])}, frame_duration,
+                             float(np.sqrt(np.mean(resid ** 2))), (float(t.min()), float(t.max())))
+
+
+def radius_per_frame(curve: DisplacementCurve, t_ref, r_scale: float = 1.0, r_min: float = 0.0) -> np.ndarray:
+    """r_t of every frame: the fitted displacement at its reference time, scaled and floored."""
+    r = r_scale * curve(np.asarray(t_ref, dtype=np.float64))
+    return np.maximum(r, r_min)

@@ -1,0 +1,157 @@
+"""The paper's chain on a whole sequence (Fig. 4): frames -> SOR -> motion parameters -> correction.
+
+``method`` picks what is applied to each frame:
+
+* ``"none"``: the original frames;
+* ``"sor"``: statistical outlier removal only;
+* ``"previous"``: SOR, then the centroid inside the sphere of radius r_t (reference [12]);
+* ``"proposed"``: SOR, then the centroid inside the sphere limited by |dy| <= y_t, |dz| <= z_t.
+
+The parameters r_t, y_t, z_t are estimated from the SOR-cleaned frames for every method, so
+they can be compared whatever was applied.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Optional, Sequence
+
+import numpy as np
+
+from . import filters
+from ._validation import as_points
+from .config import METHODS, ChainConfig
+from .frames import Frame, split_frames
+from .head import head_track, lateral_vertical_thresholds
+from .motion import (Displacement, DisplacementCurve, centroid_track, fit_displacement_curve,
+                     frame_displacement, radius_per_frame)
+
+
+@dataclass(frozen=True)
+class FrameParameters:
+    """Per-frame values of a processed sequence (one entry per frame)."""
+
+    frame_index: np.ndarray
+    t_ref: np.ndarray
+    r_t: np.ndarray
+    y_t: np.ndarray
+    z_t: np.ndarray
+    n_raw: np.ndarray
+    n_sor: np.ndarray
+    n_out: np.ndarray
+    centroid: np.ndarray   # (F, 3), after SOR
+    head: np.ndarray       # (F, 3) head vertex, NaN where none was found
+
+    def as_table(self) -> dict:
+        """Columns of plain 1-D arrays, ready for CSV."""
+        cols = {k: getattr(self, k) for k in ("frame_index", "t_ref", "r_t", "y_t", "z_t",
+                                               "n_raw", "n_sor", "n_out")}
+        for a, name in enumerate("xyz"):
+            cols[f"centroid_{name}"] = self.centroid[:, a]
+            cols[f"head_{name}"] = self.head[:, a]
+        return cols
+
+
+@dataclass
+class SequenceResult:
+    method: str
+    config: ChainConfig
+    frames: list               # corrected (N_i, 3) arrays, input dtype
+    kept: list                 # per frame: indices into that input frame of the points kept by SOR
+    input_frames: list         # the frames as given (Frame objects or arrays)
+    params: FrameParameters
+    curve: DisplacementCurve
+    displacement: Displacement
+    timings: dict = field(default_factory=dict)  # stage -> seconds for the whole sequence
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.frames)
+
+    def seconds_per_frame(self) -> dict:
+        n = max(self.n_frames, 1)
+        return {k: v / n for k, v in self.timings.items()}
+
+
+def process_sequence(points, times, method: str = "proposed", config: Optional[ChainConfig] = None,
+                     t0: Optional[float] = None, n_frames: Optional[int] = None) -> SequenceResult:
+    """Run the chain on a stream of the runner's points with per-point times (seconds)."""
+    config = config or ChainConfig()
+    t_start = time.perf_counter()
+    frames = split_frames(points, times, config.frame_duration, t0=t0, n_frames=n_frames)
+    split_s = time.perf_counter() - t_start
+    result = process_frames(frames, [f.t_ref for f in frames], method, config)
+    result.timings = {"split": split_s, **result.timings}
+    return result
+
+
+def process_frames(frames: Sequence, t_ref, method: str = "proposed",
+                   config: Optional[ChainConfig] = None) -> SequenceResult:
+    """Run the chain on frames already cut (Frame objects or (N, 3) arrays) with their times."""
+    config = config or ChainConfig()
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    arrays = [np.asarray(getattr(f, "points", f)) for f in frames]
+    t_ref = np.asarray(t_ref, dtype=np.float64)
+    if t_ref.shape != (len(arrays),):
+        raise ValueError(f"need one reference time per frame ({len(arrays)}), got shape {t_ref.shape}")
+    if not np.isfinite(t_ref).all():
+        raise ValueError("frame reference times contain NaN or inf")
+    if np.any(np.diff(t_ref) <= 0):
+        raise ValueError("frame reference times must be strictly increasing")
+    checked = [as_points(a, f"frame {i}") for i, a in enumerate(arrays)]
+    frame_ids = np.asarray([getattr(f, "index", i) for i, f in enumerate(frames)])
+
+    need = config.sor_k + 1 if config.sor_definition == "pcl" else max(config.sor_k, 2)
+    sparse = [i for i, (d, _) in enumerate(checked) if d.shape[0] < need]
+    if sparse:
+        if not config.drop_sparse_frames:
+            shown = ", ".join(str(int(frame_ids[i])) for i in sparse[:10])
+            more = "" if len(sparse) <= 10 else f" and {len(sparse) - 10} more"
+            raise ValueError(f"{len(sparse)} frame(s) have fewer than {need} points, too few for SOR with "
+                             f"k = {config.sor_k} (frames {shown}{more}); set drop_sparse_frames=True to skip them")
+        keep_frames = [i for i in range(len(checked)) if i not in set(sparse)]
+        checked = [checked[i] for i in keep_frames]
+        frames = [frames[i] for i in keep_frames]
+        t_ref = t_ref[keep_frames]
+        frame_ids = frame_ids[keep_frames]
+    if len(checked) < 2:
+        raise ValueError(f"the chain needs at least two frames with points, got {len(checked)}")
+
+    timings = {}
+    t0 = time.perf_counter()
+    masks = filters.statistical_outlier_masks([d for d, _ in checked], config.sor_k, config.sor_std_ratio,
+                                              config.sor_definition, threads=config.threads)
+    timings["sor"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    cleaned = [d[m] for (d, _), m in zip(checked, masks)]
+    centroids = centroid_track(cleaned)
+    displacement = frame_displacement(centroids, t_ref)
+    curve = fit_displacement_curve(displacement.t, displacement.component(config.displacement_component),
+                                   config.curve, config.frame_duration, config.poly_degree)
+    r_t = radius_per_frame(curve, t_ref, config.r_scale, config.r_min)
+    head = head_track(cleaned, centroids, config.head_min_height, config.head_radius)
+    y_t, z_t = lateral_vertical_thresholds(head, config.smoothing_window, config.threshold_floor)
+    timings["estimate"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    if method == "none":
+        out = [d for d, _ in checked]
+        kept = [np.arange(d.shape[0]) for d, _ in checked]
+    else:
+        kept = [np.flatnonzero(m) for m in masks]
+        if method == "sor":
+            out = cleaned
+        else:
+            inf = np.full(len(cleaned), np.inf)
+            yy, zz = (inf, inf) if method == "previous" else (y_t, z_t)
+            out = filters.correct_frames(cleaned, r_t, yy, zz, threads=config.threads)
+    timings["correct"] = time.perf_counter() - t0
+    out = [o.astype(dtype, copy=False) for o, (_, dtype) in zip(out, checked)]
+
+    params = FrameParameters(
+        frame_index=frame_ids, t_ref=t_ref, r_t=r_t, y_t=y_t, z_t=z_t,
+        n_raw=np.array([d.shape[0] for d, _ in checked]), n_sor=np.array([c.shape[0] for c in cleaned]),
+        n_out=np.array([o.shape[0] for o in out]), centroid=centroids, head=head)
+    return SequenceResult(method, config, out, kept, list(frames), params, curve, displacement, timings)
