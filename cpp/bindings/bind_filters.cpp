@@ -175,8 +175,7 @@ py::tuple correct_single(const PointsArray& points, double r_t, double y_t, doub
   std::uint32_t* pc = counts.mutable_data();
   {
     py::gil_scoped_release release;
-    NeighborIndex index(cloud);
-    constrained_centroid(index, region, po, pc, threads);
+    constrained_centroid(cloud, region, po, pc, threads);
   }
   return py::make_tuple(out, counts);
 }
@@ -211,8 +210,7 @@ py::list correct_batch(const std::vector<PointsArray>& frames, const std::vector
     py::gil_scoped_release release;
     parallel_for(nf, threads, 1, [&](std::size_t begin, std::size_t end) {
       for (std::size_t f = begin; f < end; ++f) {
-        NeighborIndex index(views[f]);
-        constrained_centroid(index, regions[f], out_ptr[f], count_ptr[f], 1);
+        constrained_centroid(views[f], regions[f], out_ptr[f], count_ptr[f], 1);
       }
     });
   }

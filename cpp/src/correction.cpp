@@ -20,17 +20,23 @@ void validate_region(const CorrectionRegion& region) {
   check(region.z_limit, "z_t");
 }
 
-void constrained_centroid(const NeighborIndex& index, const CorrectionRegion& region, double* out,
+void constrained_centroid(CloudView cloud, const CorrectionRegion& region, double* out,
                           std::uint32_t* neighbour_counts, int threads) {
   validate_region(region);
-  const CloudView& cloud = index.cloud();
+  if (cloud.size == 0) return;
   const double r2 = region.radius * region.radius;
   // The region lies inside the box x +- r, y +- min(r, y_t), z +- min(r, z_t): query that box,
   // which stays small when y_t and z_t are, then apply the exact tests.
   const double half[3] = {region.radius, std::min(region.radius, region.y_limit),
                           std::min(region.radius, region.z_limit)};
+  // Scale the tree so the box is a cube (axes with a zero or unbounded extent stay as they are).
+  double scale[3];
+  for (int a = 0; a < 3; ++a) scale[a] = (std::isfinite(half[a]) && half[a] > 0.0) ? 1.0 / half[a] : 1.0;
+  const NeighborIndex index(cloud, scale);
+  const std::vector<std::size_t>& order = index.leaf_order();
   parallel_for(cloud.size, threads, 2048, [&](std::size_t begin, std::size_t end) {
-    for (std::size_t i = begin; i < end; ++i) {
+    for (std::size_t pos = begin; pos < end; ++pos) {
+      const std::size_t i = order[pos];
       const double* p = cloud.point(i);
       double lo[3], hi[3];
       for (int a = 0; a < 3; ++a) {

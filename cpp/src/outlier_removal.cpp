@@ -15,10 +15,12 @@ void mean_knn_distances(const NeighborIndex& index, std::size_t neighbours, bool
                         std::size_t divisor, int threads, std::vector<double>& out) {
   const CloudView& cloud = index.cloud();
   out.assign(cloud.size, 0.0);
+  const std::vector<std::size_t>& order = index.leaf_order();
   parallel_for(cloud.size, threads, 4096, [&](std::size_t begin, std::size_t end) {
     std::vector<std::size_t> idx(neighbours);
     std::vector<double> d2(neighbours);
-    for (std::size_t i = begin; i < end; ++i) {
+    for (std::size_t pos = begin; pos < end; ++pos) {
+      const std::size_t i = order[pos];
       const std::size_t found = index.knn(cloud.point(i), neighbours, idx.data(), d2.data());
       double sum = 0.0;
       for (std::size_t j = skip_self ? 1 : 0; j < found; ++j) sum += std::sqrt(d2[j]);

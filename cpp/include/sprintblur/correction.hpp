@@ -21,9 +21,10 @@ struct CorrectionRegion {
 // Throws std::invalid_argument for a negative or NaN radius or limit.
 void validate_region(const CorrectionRegion& region);
 
-// Writes the corrected cloud (index.size() x 3, row-major) to `out`, which must not alias the
+// Writes the corrected cloud (cloud.size x 3, row-major) to `out`, which must not alias the
 // input. If `neighbour_counts` is given, it receives n for every point (>= 1, itself included).
-void constrained_centroid(const NeighborIndex& index, const CorrectionRegion& region, double* out,
+// Builds its own kd-tree, shaped to the region's bounding box.
+void constrained_centroid(CloudView cloud, const CorrectionRegion& region, double* out,
                           std::uint32_t* neighbour_counts = nullptr, int threads = 1);
 
 }  // namespace sprintblur

@@ -1,6 +1,12 @@
 #pragma once
 // A 3-D kd-tree over a CloudView (nanoflann): k-nearest, radius and axis-aligned box queries.
 // The index borrows the cloud; the cloud must outlive it. Queries are const and thread-safe.
+//
+// The tree may be built on axis-scaled coordinates (x * s_x, y * s_y, z * s_z). Box queries
+// of one fixed shape are fastest when the scale makes that box a cube: the tree's cells then
+// take the box's proportions and few points outside it are ever looked at. Boxes are always
+// given, and points always tested, in the cloud's own coordinates; knn and radius need the
+// unscaled tree.
 #include <cstddef>
 #include <memory>
 #include <type_traits>
@@ -15,13 +21,19 @@ namespace sprintblur {
 
 class NeighborIndex {
  public:
-  explicit NeighborIndex(CloudView cloud, std::size_t leaf_size = 12);
+  explicit NeighborIndex(CloudView cloud, std::size_t leaf_size = 16);
+  // `scale` must hold three finite positive factors.
+  NeighborIndex(CloudView cloud, const double scale[3], std::size_t leaf_size = 16);
   ~NeighborIndex();
   NeighborIndex(const NeighborIndex&) = delete;
   NeighborIndex& operator=(const NeighborIndex&) = delete;
 
   std::size_t size() const { return cloud_.size; }
   const CloudView& cloud() const { return cloud_; }
+
+  // The points in the tree's leaf order: neighbouring entries are close in space, so queries
+  // issued in this order find the tree and the points warm in cache.
+  const std::vector<std::size_t>& leaf_order() const;
 
   // The k nearest points of q, nearest first (a point of the cloud finds itself at distance 0).
   // Writes up to k indices and squared distances; returns how many were written.
@@ -35,21 +47,27 @@ class NeighborIndex {
   void for_each_in_box(const double lo[3], const double hi[3], Visit&& visit) const;
 
  private:
+  // What the tree sees: the cloud itself, or a scaled copy of it.
   struct Adaptor {
-    CloudView cloud;
-    std::size_t kdtree_get_point_count() const { return cloud.size; }
-    double kdtree_get_pt(std::size_t i, std::size_t axis) const {
-      return cloud.coord(i, static_cast<int>(axis));
-    }
+    const double* data;
+    std::size_t size;
+    std::size_t kdtree_get_point_count() const { return size; }
+    double kdtree_get_pt(std::size_t i, std::size_t axis) const { return data[3 * i + axis]; }
     template <class BBox>
     bool kdtree_get_bbox(BBox&) const { return false; }
   };
   using Tree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<double, Adaptor>,
                                                    Adaptor, 3, std::size_t>;
 
+  void require_unscaled(const char* what) const;
+
   CloudView cloud_;
+  double scale_[3] = {1.0, 1.0, 1.0};
+  bool scaled_ = false;
+  std::vector<double> scaled_copy_;
   Adaptor adaptor_;
   std::unique_ptr<Tree> tree_;
+  std::vector<std::size_t> empty_order_;
 };
 
 // nanoflann renamed its public tree members in 1.5.0; the traversal below needs them.
@@ -64,6 +82,12 @@ class NeighborIndex {
 template <class Visit>
 void NeighborIndex::for_each_in_box(const double lo[3], const double hi[3], Visit&& visit) const {
   if (!tree_ || cloud_.size == 0) return;
+  // Rounding is monotonic, so p >= lo implies p * s >= lo * s: pruning on scaled bounds is safe.
+  double slo[3], shi[3];
+  for (int a = 0; a < 3; ++a) {
+    slo[a] = lo[a] * scale_[a];
+    shi[a] = hi[a] * scale_[a];
+  }
   using NodePtr = std::decay_t<decltype(SPRINTBLUR_NF_ROOT(*tree_))>;
   const auto& vind = SPRINTBLUR_NF_VIND(*tree_);
   // A balanced tree of any size we handle is far shallower than 64; deep, lopsided trees from
@@ -99,8 +123,8 @@ void NeighborIndex::for_each_in_box(const double lo[3], const double hi[3], Visi
     }
     const int axis = node->node_type.sub.divfeat;
     // divlow is the largest coordinate on the low side, divhigh the smallest on the high side.
-    if (hi[axis] >= node->node_type.sub.divhigh) push(node->child2);
-    if (lo[axis] <= node->node_type.sub.divlow) push(node->child1);
+    if (shi[axis] >= node->node_type.sub.divhigh) push(node->child2);
+    if (slo[axis] <= node->node_type.sub.divlow) push(node->child1);
   }
 }
 

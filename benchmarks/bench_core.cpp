@@ -1,0 +1,122 @@
+// sprintblur_bench: medians of repeated runs on runner-like clouds of 1k..100k points.
+// Times the kd-tree build, SOR (ours and PCL's on the same float cloud), and the proposed and
+// previous corrections; prints ratios against the baselines measured in the same process.
+//   usage: sprintblur_bench [--repeats N] [--sizes 1000,2000,...] [--r 0.4 --yt 0.05 --zt 0.05]
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <functional>
+#include <limits>
+#include <string>
+#include <vector>
+
+#include <pcl/filters/statistical_outlier_removal.h>
+#include <pcl/point_types.h>
+
+#include "runner_cloud.hpp"
+#include "sprintblur/correction.hpp"
+#include "sprintblur/neighbor_index.hpp"
+#include "sprintblur/outlier_removal.hpp"
+
+using namespace sprintblur;
+using Clock = std::chrono::steady_clock;
+
+static double median_ms(int repeats, const std::function<void()>& fn) {
+  std::vector<double> t;
+  fn();  // warm-up
+  for (int i = 0; i < repeats; ++i) {
+    auto a = Clock::now();
+    fn();
+    t.push_back(std::chrono::duration<double, std::milli>(Clock::now() - a).count());
+  }
+  std::nth_element(t.begin(), t.begin() + t.size() / 2, t.end());
+  return t[t.size() / 2];
+}
+
+int main(int argc, char** argv) {
+  int repeats = 21;
+  std::vector<std::size_t> sizes = {1000, 2000, 10000, 100000};
+  double r = 0.4, yt = 0.05, zt = 0.05;
+  for (int i = 1; i < argc; ++i) {
+    std::string a = argv[i];
+    auto next = [&]() -> const char* {
+      if (i + 1 >= argc) {
+        std::fprintf(stderr, "%s needs a value\n", a.c_str());
+        std::exit(2);
+      }
+      return argv[++i];
+    };
+    if (a == "--repeats") repeats = std::max(1, std::atoi(next()));
+    else if (a == "--r") r = std::atof(next());
+    else if (a == "--yt") yt = std::atof(next());
+    else if (a == "--zt") zt = std::atof(next());
+    else if (a == "--sizes") {
+      sizes.clear();
+      std::string s = next();
+      for (std::size_t p = 0; p < s.size();) {
+        std::size_t q = s.find(',', p);
+        sizes.push_back(std::stoul(s.substr(p, q - p)));
+        p = q == std::string::npos ? s.size() : q + 1;
+      }
+    } else {
+      std::fprintf(stderr, "usage: %s [--repeats N] [--sizes a,b,...] [--r R --yt Y --zt Z]\n", argv[0]);
+      return 2;
+    }
+  }
+  std::printf("single thread, median of %d runs, r_t = %.3f m, y_t = %.3f m, z_t = %.3f m\n", repeats, r, yt, zt);
+  std::printf("%8s %9s %9s %9s %7s %10s %10s %9s %12s %10s\n", "points", "build", "sor", "pcl_sor",
+              "pcl/us", "proposed", "previous", "prev/prop", "sor+prop", "us/point");
+  double per_point_2k = 0, per_point_100k = 0;
+  for (std::size_t n : sizes) {
+    std::vector<double> cloud = bench::runner_cloud(n, 42);
+    for (double& v : cloud) v = static_cast<double>(static_cast<float>(v));  // what PCL sees
+    CloudView view{cloud.data(), n};
+    pcl::PointCloud<pcl::PointXYZ>::Ptr pc(new pcl::PointCloud<pcl::PointXYZ>);
+    pc->resize(n);
+    for (std::size_t i = 0; i < n; ++i) (*pc)[i] = pcl::PointXYZ(cloud[3 * i], cloud[3 * i + 1], cloud[3 * i + 2]);
+    std::vector<double> out(cloud.size());
+    const int reps = n >= 100000 ? std::max(3, repeats / 4) : repeats;
+
+    const double build = median_ms(reps, [&] { NeighborIndex index(view); });
+    const double sor = median_ms(reps, [&] {
+      NeighborIndex index(view);
+      statistical_outlier_removal(index, 10, 2.0, SorDefinition::Pcl, 1);
+    });
+    const double pcl_sor = median_ms(reps, [&] {
+      pcl::StatisticalOutlierRemoval<pcl::PointXYZ> f;
+      f.setInputCloud(pc);
+      f.setMeanK(10);
+      f.setStddevMulThresh(2.0);
+      pcl::Indices kept;
+      f.filter(kept);
+    });
+    const double proposed = median_ms(reps, [&] {
+      constrained_centroid(view, {r, yt, zt}, out.data(), nullptr, 1);
+    });
+    const double inf = std::numeric_limits<double>::infinity();
+    const double previous = median_ms(reps, [&] {
+      constrained_centroid(view, {r, inf, inf}, out.data(), nullptr, 1);
+    });
+    // The chain's per-frame work: SOR, then the correction on the inliers.
+    const double chain = median_ms(reps, [&] {
+      NeighborIndex index(view);
+      SorResult s = statistical_outlier_removal(index, 10, 2.0, SorDefinition::Pcl, 1);
+      std::vector<double> kept;
+      kept.reserve(cloud.size());
+      for (std::size_t i = 0; i < n; ++i)
+        if (s.keep[i]) kept.insert(kept.end(), cloud.begin() + 3 * i, cloud.begin() + 3 * i + 3);
+      constrained_centroid(CloudView{kept.data(), kept.size() / 3}, {r, yt, zt}, out.data(), nullptr, 1);
+    });
+    const double us_per_point = 1e3 * chain / static_cast<double>(n);
+    if (n == 2000) per_point_2k = us_per_point;
+    if (n == 100000) per_point_100k = us_per_point;
+    std::printf("%8zu %9.3f %9.3f %9.3f %7.2f %10.3f %10.3f %9.2f %12.3f %10.3f\n", n, build, sor, pcl_sor,
+                pcl_sor / sor, proposed, previous, previous / proposed, chain, us_per_point);
+  }
+  std::printf("times in ms; pcl/us = PCL SOR time / our SOR time; prev/prop = previous / proposed\n");
+  if (per_point_2k > 0 && per_point_100k > 0)
+    std::printf("per-point cost of SOR+proposed, 100k vs 2k points: %.2fx\n", per_point_100k / per_point_2k);
+  return 0;
+}

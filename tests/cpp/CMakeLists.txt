@@ -1,0 +1,8 @@
+find_package(Catch2 REQUIRED)
+include(Catch)
+
+# Every test_*.cpp here is part of one Catch2 executable; each TEST_CASE is its own CTest test.
+file(GLOB SPRINTBLUR_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
+add_executable(sprintblur_tests main.cpp ${SPRINTBLUR_TEST_SOURCES})
+target_link_libraries(sprintblur_tests PRIVATE sprintblur_core sprintblur_pcl_reference Catch2::Catch2)
+catch_discover_tests(sprintblur_tests)
