@@ -16,7 +16,7 @@ class Frame:
     index: int
     t_start: float
     t_end: float
-    points: np.ndarray          # (N, 3) float64
+    points: np.ndarray          # (N, 3), the input's float dtype
     times: np.ndarray           # (N,) seconds
     source_indices: np.ndarray  # (N,) positions of these points in the input stream
 
@@ -37,7 +37,7 @@ def split_frames(points, times, frame_duration: float = 0.05, t0: Optional[float
     is given. Frames without points are kept (as empty frames) so frame k always starts at
     ``t0 + k * frame_duration``. A point exactly on a boundary belongs to the later frame.
     """
-    data, _ = as_points(points)
+    data, dtype = as_points(points)
     t = as_times(times, data.shape[0])
     if not (np.isfinite(frame_duration) and frame_duration > 0):
         raise ValueError(f"frame_duration must be a finite number > 0, got {frame_duration!r}")
@@ -52,9 +52,10 @@ def split_frames(points, times, frame_duration: float = 0.05, t0: Optional[float
         raise ValueError(f"n_frames must be >= 0, got {n_frames}")
     edges = start + frame_duration * np.arange(n_frames + 1)
     cuts = np.searchsorted(t, edges, side="left")
+    src = data if dtype == data.dtype else data.astype(dtype)
     frames = []
     for k in range(n_frames):
         lo, hi = int(cuts[k]), int(cuts[k + 1])
         idx = np.arange(lo, hi)
-        frames.append(Frame(k, float(edges[k]), float(edges[k + 1]), data[lo:hi], t[lo:hi], idx))
+        frames.append(Frame(k, float(edges[k]), float(edges[k + 1]), src[lo:hi], t[lo:hi], idx))
     return frames
