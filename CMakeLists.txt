@@ -47,11 +47,11 @@ if(SPRINTBLUR_BUILD_PYTHON)
   install(TARGETS _core LIBRARY DESTINATION sprintblur)
 endif()
 
+if(SPRINTBLUR_BUILD_BENCHMARKS)
+  add_subdirectory(benchmarks)
+endif()
+
 if(SPRINTBLUR_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests/cpp)
-endif()
-
-if(SPRINTBLUR_BUILD_BENCHMARKS)
-  add_subdirectory(benchmarks)
 endif()

@@ -1,0 +1,24 @@
+#!/usr/bin/env bash
+# Sets up everything sprintblur needs on a Debian machine: the system libraries (PCL, Eigen,
+# nanoflann, Catch2), then the package itself with `pip install .`.
+#   SPRINTBLUR_EXTRAS   pip extras to install (default: test)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+debian_packages=(libpcl-dev libeigen3-dev libnanoflann-dev catch2 build-essential)
+missing=()
+for p in "${debian_packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if ((${#missing[@]})); then
+  echo "setup: installing Debian packages: ${missing[*]}"
+  SUDO=""; [[ $(id -u) -ne 0 ]] && SUDO="sudo"
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+fi
+
+PYTHON=${PYTHON:-python3}
+command -v cmake >/dev/null || "$PYTHON" -m pip install -q "cmake>=3.18"
+extras=${SPRINTBLUR_EXTRAS:-test}
+echo "setup: pip install .[${extras}]"
+"$PYTHON" -m pip install -q ".[${extras}]"
