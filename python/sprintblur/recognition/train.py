@@ -1,0 +1,194 @@
+"""Training of the PointNet++ SSG classifier, as in the paper (section IV-A).
+
+Adam (lr 0.001, weight decay 0.0001), batch 24, XYZ only, 1,024 points in the unit sphere,
+augmentation (point dropout, scale 0.8-1.25, shift +-0.1), rate x0.7 every 20 epochs,
+155 epochs by default. After every epoch the test split is scored, a line is appended to
+`log.jsonl`, and `last.pt` (everything needed to resume) is written atomically; `best.pt`
+keeps the weights of the best test accuracy. Calling `train` again on the same output
+folder resumes after the last finished epoch; the data order and augmentation of an epoch
+depend only on (seed, epoch), so an interrupted run continues as it would have.
+"""
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from .data import CLASSES, augment, load_split
+from .model import PointNet2SSG
+
+
+@dataclass
+class TrainConfig:
+    data: str | None = None
+    out: str = "runs/pointnet2_ssg"
+    epochs: int = 155
+    batch_size: int = 24
+    lr: float = 1e-3
+    weight_decay: float = 1e-4
+    lr_step: int = 20
+    lr_gamma: float = 0.7
+    num_points: int = 1024
+    seed: int = 0
+    threads: int = 0
+    max_steps_per_epoch: int = 0      # 0 = the whole split (a smaller number is for tests)
+    stop_after_minutes: float = 0.0   # 0 = never; otherwise stop cleanly after the epoch that passes it
+    classes: tuple = field(default_factory=lambda: CLASSES)
+
+    def validate(self):
+        for name in ("epochs", "batch_size", "lr_step", "num_points"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.batch_size < 2:
+            raise ValueError("batch_size must be >= 2 (batch norm needs two samples)")
+        if not (self.lr > 0 and self.weight_decay >= 0 and 0 < self.lr_gamma <= 1):
+            raise ValueError("need lr > 0, weight_decay >= 0 and 0 < lr_gamma <= 1")
+        if self.num_points < 512:
+            raise ValueError(f"num_points must be >= 512 (the first layer samples 512), got {self.num_points}")
+
+
+def atomic_save(obj, path: str | os.PathLike) -> None:
+    """torch.save to a temporary file in the same folder, then rename over the target."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            torch.save(obj, f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+@torch.no_grad()
+def predict(model: torch.nn.Module, points: np.ndarray | torch.Tensor, batch_size: int = 48) -> np.ndarray:
+    """Logits (S, classes) for (S, N, 3) clouds; eval mode, FPS starting at index 0."""
+    model.eval()
+    pts = torch.as_tensor(np.asarray(points, dtype=np.float32))
+    if pts.dim() != 3 or pts.shape[-1] != 3:
+        raise ValueError(f"points must have shape (S, N, 3), got {tuple(pts.shape)}")
+    out = [model(pts[i:i + batch_size]) for i in range(0, len(pts), batch_size)]
+    return torch.cat(out).numpy() if out else np.zeros((0, 0), np.float32)
+
+
+def accuracy_report(pred: np.ndarray, labels: np.ndarray, classes) -> dict:
+    per_class = {}
+    for i, c in enumerate(classes):
+        m = labels == i
+        per_class[c] = float((pred[m] == i).mean()) if m.any() else float("nan")
+    return {"overall": float((pred == labels).mean()), "class_mean": float(np.nanmean(list(per_class.values()))),
+            "per_class": per_class, "n": int(len(labels))}
+
+
+def evaluate_shapes(model, shapes, batch_size: int = 48) -> dict:
+    logits = predict(model, shapes.points, batch_size)
+    rep = accuracy_report(logits.argmax(1), shapes.labels, shapes.classes)
+    rep["loss"] = float(F.cross_entropy(torch.from_numpy(logits), torch.from_numpy(shapes.labels)))
+    return rep
+
+
+def _rng_for(seed: int, epoch: int) -> np.random.Generator:
+    return np.random.default_rng([seed, epoch])
+
+
+def train(config: TrainConfig, log=print) -> dict:
+    """Train (or resume) into config.out; returns the final state summary."""
+    config.validate()
+    if config.threads > 0:
+        torch.set_num_threads(config.threads)
+    out = Path(config.out)
+    out.mkdir(parents=True, exist_ok=True)
+    train_set = load_split(config.data, "train", config.classes, config.num_points)
+    test_set = load_split(config.data, "test", config.classes, config.num_points)
+    log(f"train {len(train_set.labels)} shapes {train_set.counts()}, test {len(test_set.labels)} shapes")
+
+    torch.manual_seed(config.seed)
+    model = PointNet2SSG(num_classes=len(config.classes))
+    opt = torch.optim.Adam(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+    sched = torch.optim.lr_scheduler.StepLR(opt, step_size=config.lr_step, gamma=config.lr_gamma)
+    start_epoch, history, best = 0, [], {"overall": -1.0, "epoch": -1}
+    last = out / "last.pt"
+    if last.exists():
+        ck = torch.load(last, map_location="cpu", weights_only=False)
+        model.load_state_dict(ck["model"])
+        opt.load_state_dict(ck["optimizer"])
+        sched.load_state_dict(ck["scheduler"])
+        torch.set_rng_state(ck["torch_rng"])
+        start_epoch, history, best = ck["epoch"] + 1, ck["history"], ck["best"]
+        log(f"resumed from {last} after epoch {ck['epoch'] + 1}")
+    t_start = time.time()
+    for epoch in range(start_epoch, config.epochs):
+        rng = _rng_for(config.seed, epoch)
+        model.train()
+        order = rng.permutation(len(train_set.labels))
+        steps = len(order) // config.batch_size  # the last partial batch is dropped
+        if config.max_steps_per_epoch:
+            steps = min(steps, config.max_steps_per_epoch)
+        t0 = time.time()
+        loss_sum = correct = seen = 0
+        for s in range(steps):
+            idx = order[s * config.batch_size:(s + 1) * config.batch_size]
+            x = torch.from_numpy(augment(train_set.points[idx], rng))
+            y = torch.from_numpy(train_set.labels[idx])
+            start = torch.from_numpy(rng.integers(0, config.num_points, len(idx)))
+            opt.zero_grad(set_to_none=True)
+            logits = model(x, start)
+            loss = F.cross_entropy(logits, y)
+            loss.backward()
+            opt.step()
+            loss_sum += float(loss.detach()) * len(idx)
+            correct += int((logits.argmax(1) == y).sum())
+            seen += len(idx)
+        train_time = time.time() - t0
+        lr = opt.param_groups[0]["lr"]
+        sched.step()
+        rep = evaluate_shapes(model, test_set)
+        entry = {"epoch": epoch + 1, "lr": lr, "train_loss": loss_sum / seen, "train_acc": correct / seen,
+                 "test_loss": rep["loss"], "test_acc": rep["overall"], "test_class_mean": rep["class_mean"],
+                 "test_per_class": rep["per_class"], "steps": steps, "train_seconds": train_time,
+                 "seconds_per_step": train_time / steps, "epoch_seconds": time.time() - t0}
+        history.append(entry)
+        with open(out / "log.jsonl", "a") as f:
+            f.write(json.dumps(entry) + "\n")
+        if rep["overall"] > best["overall"]:
+            best = {"overall": rep["overall"], "epoch": epoch + 1, "per_class": rep["per_class"]}
+            atomic_save({"model": model.state_dict(), "classes": list(config.classes), "epoch": epoch + 1,
+                         "test": rep, "config": asdict(config)}, out / "best.pt")
+        atomic_save({"model": model.state_dict(), "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
+                     "torch_rng": torch.get_rng_state(), "epoch": epoch, "history": history, "best": best,
+                     "config": asdict(config)}, last)
+        per = " ".join(f"{c} {a:.3f}" for c, a in rep["per_class"].items())
+        log(f"epoch {epoch + 1}/{config.epochs} lr {lr:.2e} loss {entry['train_loss']:.4f} "
+            f"train acc {entry['train_acc']:.4f} test acc {rep['overall']:.4f} ({per}) "
+            f"{entry['seconds_per_step']:.2f} s/step {entry['epoch_seconds']:.0f} s")
+        if config.stop_after_minutes and (time.time() - t_start) / 60 >= config.stop_after_minutes:
+            log(f"stopping after {config.stop_after_minutes} minutes; resume with the same command")
+            break
+    return {"epochs_done": len(history), "history": history, "best": best, "out": str(out)}
+
+
+def main(argv=None) -> int:
+    """`python -m sprintblur.recognition.train`: the same options as `sprintblur train`."""
+    import argparse
+
+    from ..commands.train import EPILOG, add_arguments, run
+
+    p = argparse.ArgumentParser(prog="python -m sprintblur.recognition.train", description=__doc__,
+                                epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(p)
+    return run(p.parse_args(argv))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
