@@ -23,16 +23,25 @@
 using namespace sprintblur;
 using Clock = std::chrono::steady_clock;
 
-static double median_ms(int repeats, const std::function<void()>& fn) {
-  std::vector<double> t;
-  fn();  // warm-up
-  for (int i = 0; i < repeats; ++i) {
-    auto a = Clock::now();
-    fn();
-    t.push_back(std::chrono::duration<double, std::milli>(Clock::now() - a).count());
-  }
+static double median(std::vector<double> t) {
   std::nth_element(t.begin(), t.begin() + t.size() / 2, t.end());
   return t[t.size() / 2];
+}
+
+// Runs the candidates in turn, round after round, so that a busy machine slows them alike
+// and their ratios stay meaningful. Returns each one's median in ms.
+static std::vector<double> median_ms(int repeats, const std::vector<std::function<void()>>& fns) {
+  std::vector<std::vector<double>> times(fns.size());
+  for (auto& fn : fns) fn();  // warm-up
+  for (int i = 0; i < repeats; ++i)
+    for (std::size_t f = 0; f < fns.size(); ++f) {
+      auto a = Clock::now();
+      fns[f]();
+      times[f].push_back(std::chrono::duration<double, std::milli>(Clock::now() - a).count());
+    }
+  std::vector<double> out;
+  for (auto& t : times) out.push_back(median(t));
+  return out;
 }
 
 int main(int argc, char** argv) {
@@ -79,36 +88,34 @@ int main(int argc, char** argv) {
     std::vector<double> out(cloud.size());
     const int reps = n >= 100000 ? std::max(3, repeats / 4) : repeats;
 
-    const double build = median_ms(reps, [&] { NeighborIndex index(view); });
-    const double sor = median_ms(reps, [&] {
-      NeighborIndex index(view);
-      statistical_outlier_removal(index, 10, 2.0, SorDefinition::Pcl, 1);
-    });
-    const double pcl_sor = median_ms(reps, [&] {
-      pcl::StatisticalOutlierRemoval<pcl::PointXYZ> f;
-      f.setInputCloud(pc);
-      f.setMeanK(10);
-      f.setStddevMulThresh(2.0);
-      pcl::Indices kept;
-      f.filter(kept);
-    });
-    const double proposed = median_ms(reps, [&] {
-      constrained_centroid(view, {r, yt, zt}, out.data(), nullptr, 1);
-    });
     const double inf = std::numeric_limits<double>::infinity();
-    const double previous = median_ms(reps, [&] {
-      constrained_centroid(view, {r, inf, inf}, out.data(), nullptr, 1);
-    });
-    // The chain's per-frame work: SOR, then the correction on the inliers.
-    const double chain = median_ms(reps, [&] {
-      NeighborIndex index(view);
-      SorResult s = statistical_outlier_removal(index, 10, 2.0, SorDefinition::Pcl, 1);
-      std::vector<double> kept;
-      kept.reserve(cloud.size());
-      for (std::size_t i = 0; i < n; ++i)
-        if (s.keep[i]) kept.insert(kept.end(), cloud.begin() + 3 * i, cloud.begin() + 3 * i + 3);
-      constrained_centroid(CloudView{kept.data(), kept.size() / 3}, {r, yt, zt}, out.data(), nullptr, 1);
-    });
+    const std::vector<double> t = median_ms(reps, {
+        [&] { NeighborIndex index(view); },
+        [&] {
+          NeighborIndex index(view);
+          statistical_outlier_removal(index, 10, 2.0, SorDefinition::Pcl, 1);
+        },
+        [&] {
+          pcl::StatisticalOutlierRemoval<pcl::PointXYZ> f;
+          f.setInputCloud(pc);
+          f.setMeanK(10);
+          f.setStddevMulThresh(2.0);
+          pcl::Indices kept;
+          f.filter(kept);
+        },
+        [&] { constrained_centroid(view, {r, yt, zt}, out.data(), nullptr, 1); },
+        [&] { constrained_centroid(view, {r, inf, inf}, out.data(), nullptr, 1); },
+        // The chain's per-frame work: SOR, then the correction on the inliers.
+        [&] {
+          NeighborIndex index(view);
+          SorResult s = statistical_outlier_removal(index, 10, 2.0, SorDefinition::Pcl, 1);
+          std::vector<double> kept;
+          kept.reserve(cloud.size());
+          for (std::size_t i = 0; i < n; ++i)
+            if (s.keep[i]) kept.insert(kept.end(), cloud.begin() + 3 * i, cloud.begin() + 3 * i + 3);
+          constrained_centroid(CloudView{kept.data(), kept.size() / 3}, {r, yt, zt}, out.data(), nullptr, 1);
+        }});
+    const double build = t[0], sor = t[1], pcl_sor = t[2], proposed = t[3], previous = t[4], chain = t[5];
     const double us_per_point = 1e3 * chain / static_cast<double>(n);
     if (n == 2000) per_point_2k = us_per_point;
     if (n == 100000) per_point_100k = us_per_point;

@@ -86,7 +86,7 @@ class PyNeighborIndex {
     {
       py::gil_scoped_release release;
       index_->for_each_in_box(l.point(0), h.point(0),
-                              [&](std::size_t i) { out.push_back(static_cast<std::int64_t>(i)); });
+                              [&](std::size_t i, const double*) { out.push_back(static_cast<std::int64_t>(i)); });
     }
     std::sort(out.begin(), out.end());
     return py::array_t<std::int64_t>(out.size(), out.data());

@@ -48,8 +48,7 @@ void constrained_centroid(CloudView cloud, const CorrectionRegion& region, doubl
       }
       double sx = 0.0, sy = 0.0, sz = 0.0;
       std::uint32_t count = 0;
-      index.for_each_in_box(lo, hi, [&](std::size_t j) {
-        const double* q = cloud.point(j);
+      index.for_each_in_box(lo, hi, [&](std::size_t, const double* q) {
         const double dx = q[0] - p[0], dy = q[1] - p[1], dz = q[2] - p[2];
         if (std::fabs(dy) <= region.y_limit && std::fabs(dz) <= region.z_limit &&
             dx * dx + dy * dy + dz * dz <= r2) {

@@ -54,8 +54,8 @@ TEST_CASE("box query finds exactly the points inside the box", "[index]") {
       hi[a] = std::max(p, q) + (a == 2 ? 1.0 : 0.0);
     }
     std::vector<std::size_t> got, got_scaled;
-    plain.for_each_in_box(lo, hi, [&](std::size_t i) { got.push_back(i); });
-    scaled.for_each_in_box(lo, hi, [&](std::size_t i) { got_scaled.push_back(i); });
+    plain.for_each_in_box(lo, hi, [&](std::size_t i, const double*) { got.push_back(i); });
+    scaled.for_each_in_box(lo, hi, [&](std::size_t i, const double*) { got_scaled.push_back(i); });
     std::sort(got.begin(), got.end());
     std::sort(got_scaled.begin(), got_scaled.end());
     std::vector<std::size_t> want;

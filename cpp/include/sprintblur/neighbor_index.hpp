@@ -33,7 +33,7 @@ class NeighborIndex {
 
   // The points in the tree's leaf order: neighbouring entries are close in space, so queries
   // issued in this order find the tree and the points warm in cache.
-  const std::vector<std::size_t>& leaf_order() const;
+  const std::vector<std::size_t>& leaf_order() const { return order_; }
 
   // The k nearest points of q, nearest first (a point of the cloud finds itself at distance 0).
   // Writes up to k indices and squared distances; returns how many were written.
@@ -42,7 +42,8 @@ class NeighborIndex {
   // All points with squared distance <= r * r, as (index, squared distance), unsorted.
   void radius(const double* q, double r, std::vector<std::pair<std::size_t, double>>& out) const;
 
-  // Calls visit(i) for every point i with lo[a] <= p[a] <= hi[a] on all three axes.
+  // Calls visit(i, p) for every point i (p: its coordinates) with lo[a] <= p[a] <= hi[a] on
+  // all three axes.
   template <class Visit>
   void for_each_in_box(const double lo[3], const double hi[3], Visit&& visit) const;
 
@@ -67,7 +68,10 @@ class NeighborIndex {
   std::vector<double> scaled_copy_;
   Adaptor adaptor_;
   std::unique_ptr<Tree> tree_;
-  std::vector<std::size_t> empty_order_;
+  // The tree's leaves hold runs of positions in `order_`; `packed_` stores the original
+  // coordinates in that order, so a leaf is one contiguous block of memory.
+  std::vector<std::size_t> order_;
+  std::vector<double> packed_;
 };
 
 // nanoflann renamed its public tree members in 1.5.0; the traversal below needs them.
@@ -89,7 +93,6 @@ void NeighborIndex::for_each_in_box(const double lo[3], const double hi[3], Visi
     shi[a] = hi[a] * scale_[a];
   }
   using NodePtr = std::decay_t<decltype(SPRINTBLUR_NF_ROOT(*tree_))>;
-  const auto& vind = SPRINTBLUR_NF_VIND(*tree_);
   // A balanced tree of any size we handle is far shallower than 64; deep, lopsided trees from
   // adversarial data spill over into the heap.
   NodePtr fixed[64];
@@ -113,11 +116,10 @@ void NeighborIndex::for_each_in_box(const double lo[3], const double hi[3], Visi
     NodePtr node = pop();
     if (node->child1 == nullptr && node->child2 == nullptr) {
       for (std::size_t k = node->node_type.lr.left; k < node->node_type.lr.right; ++k) {
-        const std::size_t i = vind[k];
-        const double* p = cloud_.point(i);
+        const double* p = packed_.data() + 3 * k;
         if (p[0] >= lo[0] && p[0] <= hi[0] && p[1] >= lo[1] && p[1] <= hi[1] && p[2] >= lo[2] &&
             p[2] <= hi[2])
-          visit(i);
+          visit(order_[k], p);
       }
       continue;
     }
