@@ -1,0 +1,200 @@
+"""The simulation loop: beams fired in time order, cast, measured, and labelled with truth."""
+from __future__ import annotations
+
+import numpy as np
+
+from .body import SEGMENT_INDEX, build_body
+from .config import FRAME_DURATION_S, SimConfig
+from .kinematics import SprintKinematics
+from .raycast import BodyCaster, StaticCaster
+from .scan_pattern import PACKAGE_PERIOD_NS, POINT_PERIOD_NS, POINTS_PER_PACKAGE, angles_to_directions
+from .scene import StaticScene
+from .sensor import reflectivity_byte
+
+LABELS = ("runner", "ground", "background", "stray")
+RUNNER, GROUND, BACKGROUND, STRAY = range(4)
+
+# Surface reflectivity of each body segment at 905 nm (skin, clothing, shoes).
+_SEGMENT_REFLECTIVITY = {
+    "pelvis": 0.18, "trunk": 0.22, "head": 0.30,
+    "upper_arm_l": 0.40, "forearm_l": 0.40, "hand_l": 0.40,
+    "upper_arm_r": 0.40, "forearm_r": 0.40, "hand_r": 0.40,
+    "thigh_l": 0.38, "shank_l": 0.38, "foot_l": 0.30,
+    "thigh_r": 0.38, "shank_r": 0.38, "foot_r": 0.30,
+}
+
+CHUNK_PACKAGES = 125  # about one frame of beams per batch
+
+
+class World:
+    """Body, kinematics, casters and sensor of one configuration."""
+
+    def __init__(self, config: SimConfig):
+        self.config = config
+        self.body = build_body(config.height)
+        self.kin = SprintKinematics(self.body, config.sprint)
+        self.scene = StaticScene.build(config.scene)
+        self.static = StaticCaster(self.scene)
+        self.bodycast = BodyCaster(self.body, self.kin)
+        self.sensor = config.sensor
+        self.seg_refl = np.array([_SEGMENT_REFLECTIVITY[n] for n in
+                                  sorted(SEGMENT_INDEX, key=SEGMENT_INDEX.get)])
+
+    def sprint_time(self, t_rec):
+        """Sprint time (kinematics clock) of a recording time."""
+        return self.config.t_start + np.asarray(t_rec)
+
+    def cast(self, origins, dir_sets, t_sprint):
+        """Nearest surface along each world ray at its own time, for each direction set.
+
+        Returns per set a dict: range, label (-1 none), refl, cos, seg (-1), local."""
+        body = self.bodycast.cast(origins, dir_sets, t_sprint)
+        return [self._combine(origins, d, b) for d, b in zip(dir_sets, body)]
+
+    def _combine(self, origins, dirs, body_hit):
+        r_s, kind, refl_s, cos_s = self.static.cast(origins, dirs)
+        r_b, seg, local, cos_b = body_hit
+        body_first = r_b < r_s
+        rng = np.where(body_first, r_b, r_s)
+        label = np.where(body_first, RUNNER, np.where(kind == 1, GROUND, np.where(kind == 2, BACKGROUND, -1)))
+        label = np.where(np.isfinite(rng), label, -1)
+        refl = np.where(body_first, self.seg_refl[np.clip(seg, 0, None)], refl_s)
+        cosi = np.where(body_first, cos_b, cos_s)
+        seg = np.where(body_first, seg, -1)
+        local = np.where(body_first[:, None], local, np.nan)
+        return {"range": rng, "label": label, "refl": refl, "cos": cosi, "seg": seg, "local": local}
+
+
+def simulate_arrays(config: SimConfig):
+    """Run the simulation; returns a dict of arrays over the full beam stream and per frame."""
+    cfg = config
+    w = World(cfg)
+    sensor = cfg.sensor
+    rng = np.random.default_rng(cfg.seed)
+    R = sensor.rotation
+    origin = sensor.position
+    frame_ns = int(round(FRAME_DURATION_S * 1e9))
+    n_packages = (cfg.n_frames * frame_ns) // PACKAGE_PERIOD_NS
+    n_beams = n_packages * POINTS_PER_PACKAGE
+
+    pts_mm = np.zeros((n_beams, 3), dtype=np.int32)
+    refl_b = np.zeros(n_beams, dtype=np.uint8)
+    tag_b = np.zeros(n_beams, dtype=np.uint8)
+    label = np.full(n_beams, -1, dtype=np.int8)
+    seg_b = np.full(n_beams, -1, dtype=np.int8)
+    local_b = np.full((n_beams, 3), np.nan, dtype=np.float32)
+    mixed_b = np.zeros(n_beams, dtype=bool)
+
+    for p0 in range(0, n_packages, CHUNK_PACKAGES):
+        p1 = min(n_packages, p0 + CHUNK_PACKAGES)
+        j = np.arange(p0 * POINTS_PER_PACKAGE, p1 * POINTS_PER_PACKAGE)
+        t_rec = (j * POINT_PERIOD_NS) * 1e-9
+        t_sp = w.sprint_time(t_rec)
+        laser = j % cfg.scan.n_lasers
+        h, v = cfg.scan.angles(t_rec, laser)
+        m = len(j)
+        d_main = angles_to_directions(h, v) @ R.T
+        dh, dv = sensor.footprint_offsets(m, rng)
+        d_edge = angles_to_directions(h + dh, v + dv) @ R.T
+        o = np.broadcast_to(origin, (m, 3))
+        a, b = w.cast(o, [d_main, d_edge], t_sp)
+
+        u = rng.random((m, 5))
+        r_out = a["range"].copy()
+        lab = a["label"].copy()
+        refl = a["refl"].copy()
+        cosi = a["cos"].copy()
+        seg = a["seg"].copy()
+        loc = a["local"].copy()
+        tag = np.zeros(m, dtype=np.uint8)
+        mixed = np.zeros(m, dtype=bool)
+
+        # Footprint edge sees something while the centre misses (grazing a silhouette).
+        edge_only = ~np.isfinite(a["range"]) & np.isfinite(b["range"]) & (u[:, 0] < 0.5)
+        for key_src, arr in (("range", r_out), ("label", lab), ("refl", refl), ("cos", cosi), ("seg", seg)):
+            arr[edge_only] = b[key_src][edge_only]
+        loc[edge_only] = b["local"][edge_only]
+        # Mixed returns: the footprint straddles two surfaces at nearby ranges.
+        both = np.isfinite(a["range"]) & np.isfinite(b["range"])
+        gap = np.where(both, np.abs(np.where(both, a["range"], 0) - np.where(both, b["range"], 0)), np.inf)
+        differ = both & ((a["label"] != b["label"]) | (a["seg"] != b["seg"])) & (gap > 0.05) & (gap < sensor.mix_window)
+        mix = differ & (u[:, 1] < sensor.p_mixed)
+        near = np.minimum(a["range"], b["range"])
+        wgt = rng.uniform(0.15, 0.85, m)
+        r_out[mix] = near[mix] + wgt[mix] * gap[mix]
+        refl[mix] = 0.5 * (a["refl"][mix] + b["refl"][mix])
+        cosi[mix] = np.minimum(a["cos"][mix], b["cos"][mix])
+        lab[mix] = STRAY
+        seg[mix] = -1
+        loc[mix] = np.nan
+        mixed[mix] = True
+        tag[mix & (u[:, 2] < 0.4)] = 0b10          # spatial confidence: moderate
+        # Detection of what the beam hit (reflectivity, incidence, range) and drop-outs.
+        ok = np.isfinite(r_out)
+        pdet = np.zeros(m)
+        pdet[ok] = sensor.detection_probability(r_out[ok], refl[ok], cosi[ok])
+        detected = ok & (u[:, 3] < pdet * (1.0 - sensor.p_dropout))
+        # Stray returns (dust, multipath) anywhere in front of the first surface.
+        stray = u[:, 4] < sensor.p_stray
+        limit = np.where(ok, np.minimum(r_out, 120.0), 120.0)
+        r_stray = sensor.min_range + rng.random(m) * np.maximum(limit - sensor.min_range, 0.0)
+        r_out = np.where(stray, r_stray, r_out)
+        lab = np.where(stray, STRAY, lab)
+        refl = np.where(stray, rng.uniform(0.02, 0.2, m), refl)
+        cosi = np.where(stray, 1.0, cosi)
+        seg = np.where(stray, -1, seg)
+        loc[stray] = np.nan
+        mixed &= ~stray
+        tag = np.where(stray & (rng.random(m) < 0.3), 0b01, tag).astype(np.uint8)  # high-confidence noise
+        detected = detected | stray
+        detected &= r_out >= sensor.min_range
+        # Measurement noise: range along the beam, angles of the reported direction.
+        r_meas = r_out + rng.normal(0.0, sensor.range_sigma, m)
+        hn = h + rng.normal(0.0, sensor.angle_sigma_deg, m)
+        vn = v + rng.normal(0.0, sensor.angle_sigma_deg, m)
+        d_rep = angles_to_directions(hn, vn)            # sensor frame
+        p_s = d_rep * np.where(detected, r_meas, 0.0)[:, None]
+        mm = np.round(p_s * 1000.0).astype(np.int64)
+        mm[~detected] = 0
+        sl = slice(j[0], j[-1] + 1)
+        pts_mm[sl] = mm
+        refl_b[sl] = np.where(detected, reflectivity_byte(refl, cosi, rng), 0)
+        tag_b[sl] = np.where(detected, tag, 0)
+        label[sl] = np.where(detected, lab, -1)
+        seg_b[sl] = np.where(detected & (lab == RUNNER), seg, -1)
+        local_b[sl] = np.where((detected & (lab == RUNNER))[:, None], loc, np.nan)
+        mixed_b[sl] = detected & mixed
+
+    # A point at exactly (0, 0, 0) mm means "no return" in Livox data.
+    valid = np.any(pts_mm != 0, axis=1)
+    label[~valid] = -1
+
+    # Ground truth per frame at its reference time (middle of the frame).
+    frame_of_beam = (np.arange(n_beams, dtype=np.int64) * POINT_PERIOD_NS) // frame_ns
+    t_ref = (np.arange(cfg.n_frames) + 0.5) * FRAME_DURATION_S
+    rot_ref, pos_ref = w.kin.pose(w.sprint_time(t_ref))
+    truth = np.full((n_beams, 3), np.nan, dtype=np.float64)
+    runner = label == RUNNER
+    f = frame_of_beam[runner]
+    s = seg_b[runner].astype(np.int64)
+    truth[runner] = np.einsum("mij,mj->mi", rot_ref[f, s], local_b[runner].astype(np.float64)) + pos_ref[f, s]
+
+    seg_s, loc_s = w.body.surface_sample(cfg.surface_samples, seed=12345)
+    surfaces = np.empty((cfg.n_frames, cfg.surface_samples, 3), dtype=np.float32)
+    visible = np.zeros((cfg.n_frames, cfg.surface_samples), dtype=bool)
+    head = SEGMENT_INDEX["head"]
+    head_top = np.empty((cfg.n_frames, 3))
+    for k in range(cfg.n_frames):
+        wp = np.einsum("mij,mj->mi", rot_ref[k, seg_s], loc_s) + pos_ref[k, seg_s]
+        surfaces[k] = wp
+        visible[k] = w.bodycast.visible(origin, wp, seg_s, rot_ref[k], pos_ref[k])
+        hv = w.body.vertices[head] @ rot_ref[k, head].T + pos_ref[k, head]
+        head_top[k] = hv[np.argmax(hv[:, 2])]
+
+    return {
+        "points_mm": pts_mm, "reflectivity": refl_b, "tag": tag_b, "label": label, "segment": seg_b,
+        "local": local_b, "mixed": mixed_b, "truth": truth, "frame": frame_of_beam,
+        "n_packages": n_packages, "t_ref": t_ref, "surfaces": surfaces, "surface_visible": visible,
+        "surface_segment": seg_s.astype(np.int8), "pelvis": pos_ref[:, 0], "head_top": head_top,
+        "velocity": w.kin.velocity(w.sprint_time(t_ref)),
+    }
