@@ -92,7 +92,8 @@ class SensorParams:
         """Chance that a surface at range ``rng_m`` answers the beam."""
         frac = np.clip(reflectivity * np.maximum(cos_incidence, 0.0) / 0.8, 1e-6, None)
         reach = self.max_range * np.sqrt(frac)
-        return 1.0 / (1.0 + np.exp((rng_m - reach) / (0.08 * reach + 1e-9))) * (rng_m >= self.min_range)
+        z = np.clip((rng_m - reach) / (0.08 * reach + 1e-9), -50.0, 50.0)
+        return 1.0 / (1.0 + np.exp(z)) * (rng_m >= self.min_range)
 
     def footprint_offsets(self, n, rng: np.random.Generator):
         """Random angular offsets (deg) inside the beam footprint (an ellipse)."""

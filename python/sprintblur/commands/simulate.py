@@ -1,0 +1,95 @@
+"""``sprintblur simulate``: write a simulated Tele-15 recording of a sprinter (LVX + truth)."""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+EPILOG = """examples:
+  sprintblur simulate --out run1                 # the default run: 106 frames, seed 0
+  sprintblur simulate --out fast --frames 40 --v-max 11 --seed 3
+  sprintblur simulate --out curve --curve-radius 60 --drift 0.01
+  sprintblur simulate --default                  # build (or find) the cached default run
+
+The folder gets recording.lvx (LVX v1.1, Tele-15, data type 2, 50 ms frames) and
+recording.truth.npz (labels, ground truth, metadata). Points in the LVX file are in the
+sensor's frame; the mounting pose is in the sidecar's metadata and in the LVX device
+info (extrinsic_enable = 0: the points are not transformed)."""
+
+
+def register(sub) -> None:
+    p = sub.add_parser("simulate", help="simulate a Tele-15 recording of a sprinter with ground truth",
+                       description="Simulate a Livox Tele-15 behind a sprinter: every beam is cast at its own "
+                                   "time against the moving body, so the motion blur comes from the physics.",
+                       epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    where = p.add_mutually_exclusive_group(required=True)
+    where.add_argument("--out", type=Path, help="folder to write recording.lvx and recording.truth.npz into")
+    where.add_argument("--default", action="store_true", help="generate or reuse the cached default recording")
+    p.add_argument("--overwrite", action="store_true", help="replace files already in --out")
+    p.add_argument("--frames", type=int, default=None, help="number of 50 ms frames (default 106)")
+    p.add_argument("--seed", type=int, default=None, help="random seed (default 0)")
+    p.add_argument("--t-start", type=float, default=None, help="sprint time of the first frame (s, default 0)")
+    p.add_argument("--height", type=float, default=None, help="runner's stature (m, default 1.75)")
+    p.add_argument("--v-max", type=float, default=None, help="top speed (m/s, default 10)")
+    p.add_argument("--tau", type=float, default=None, help="acceleration time constant (s, default 1.2)")
+    p.add_argument("--drift", type=float, default=None, help="sideways drift (m per m run, default 0)")
+    p.add_argument("--curve-radius", type=float, default=None, help="path radius (m; 0 straight, >0 left)")
+    p.add_argument("--sensor-distance", type=float, default=None, help="sensor distance behind the start line (m, default 10)")
+    p.add_argument("--sensor-height", type=float, default=None, help="sensor height (m, default 0.8)")
+    p.add_argument("--no-background", action="store_true", help="leave out the lane-side objects and stands")
+    p.add_argument("--json", action="store_true", help="print a JSON summary")
+    p.set_defaults(func=run)
+
+
+def _overrides(args) -> dict:
+    kw = {}
+    pairs = [("frames", "n_frames"), ("seed", "seed"), ("t_start", "t_start"), ("height", "height"),
+             ("v_max", "sprint__v_max"), ("tau", "sprint__tau"), ("drift", "sprint__drift"),
+             ("curve_radius", "sprint__curve_radius"), ("sensor_height", "sensor__z")]
+    for attr, key in pairs:
+        v = getattr(args, attr)
+        if v is not None:
+            kw[key] = v
+    if args.sensor_distance is not None:
+        if args.sensor_distance <= 0:
+            raise ValueError("--sensor-distance must be positive")
+        kw["sensor__x"] = -float(args.sensor_distance)
+    if args.no_background:
+        kw["scene__background"] = False
+    return kw
+
+
+def run(args) -> int:
+    from ..sim import SimConfig, default_recording, simulate
+    from ..sim.cache import recording_dir
+
+    kw = _overrides(args)
+    if args.default:
+        if kw:
+            raise ValueError("--default takes no simulation options (it is the fixed default run)")
+        rec = default_recording()
+        folder = recording_dir(SimConfig().key())
+    else:
+        folder = args.out
+        if folder.exists() and not folder.is_dir():
+            raise ValueError(f"--out {folder} exists and is not a folder")
+        for name in ("recording.lvx", "recording.truth.npz"):
+            if (folder / name).exists() and not args.overwrite:
+                raise FileExistsError(f"{folder / name} exists; pass --overwrite to replace it")
+        rec = simulate(**kw)
+        rec.save(folder, overwrite=args.overwrite)
+    counts = rec.runner_counts()
+    h = rec.n_frames // 2
+    summary = {
+        "folder": str(folder), "frames": rec.n_frames, "points": int(len(rec.points)),
+        "runner_points_per_frame_first_half": float(counts[:h].mean()) if h else float(counts.mean()),
+        "runner_points_per_frame_second_half": float(counts[h:].mean()),
+        "generation_seconds": rec.generation_seconds, "config_key": rec.config.key(),
+    }
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(f"wrote {folder}/recording.lvx and recording.truth.npz: {summary['frames']} frames, "
+              f"{summary['points']} returns; runner points per frame {summary['runner_points_per_frame_first_half']:.0f} "
+              f"(first half) / {summary['runner_points_per_frame_second_half']:.0f} (second half)")
+    return 0
