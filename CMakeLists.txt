@@ -23,6 +23,7 @@ add_library(sprintblur_core STATIC
   cpp/src/neighbor_index.cpp
   cpp/src/outlier_removal.cpp
   cpp/src/correction.cpp
+  cpp/src/clustering.cpp
   cpp/src/grouping.cpp)
 target_include_directories(sprintblur_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/cpp/include)
 target_link_libraries(sprintblur_core PUBLIC Eigen3::Eigen nanoflann::nanoflann Threads::Threads)
@@ -42,7 +43,8 @@ if(SPRINTBLUR_BUILD_PYTHON)
   pybind11_add_module(_core MODULE
     cpp/bindings/module.cpp
     cpp/bindings/bind_filters.cpp
-    cpp/bindings/bind_grouping.cpp)
+    cpp/bindings/bind_grouping.cpp
+    cpp/bindings/bind_clustering.cpp)
   target_link_libraries(_core PRIVATE sprintblur_core sprintblur_pcl_reference)
   install(TARGETS _core LIBRARY DESTINATION sprintblur)
 endif()

@@ -114,3 +114,25 @@ def runner_like_cloud(n_points: int, seed: int = 0, speed: float = 8.0, frame_du
     n = n_points
     pts = _body_points(rng, t, x0, lateral, np.full(n, 4.5), np.full(n, np.deg2rad(12.0)))
     return pts + rng.normal(0, 0.01, pts.shape)
+
+
+def scene_stream(duration: float = 5.3, seed: int = 0, background_points: int = 150000, **runner_kwargs):
+    """The runner of ``runner_stream`` in a small static scene: ground, a pole and a fence.
+
+    Returns (points, times, is_runner), sorted by time.
+    """
+    rng = np.random.default_rng(seed)
+    pts, t = runner_stream(duration=duration, seed=seed, **runner_kwargs)
+    tb = rng.uniform(0, duration, background_points)
+    kind = rng.integers(0, 3, tb.size)
+    bg = np.stack([rng.uniform(-5, 60, tb.size), rng.uniform(-3, 3, tb.size), rng.normal(0, 0.01, tb.size)], 1)
+    pole, fence = kind == 1, kind == 2
+    bg[pole] = np.stack([rng.normal(30, 0.05, pole.sum()), rng.normal(2.0, 0.05, pole.sum()),
+                         rng.uniform(0, 2, pole.sum())], 1)
+    bg[fence] = np.stack([rng.uniform(0, 60, fence.sum()), np.full(fence.sum(), -3.5),
+                          rng.uniform(0, 1.2, fence.sum())], 1)
+    all_pts = np.concatenate([pts, bg])
+    all_t = np.concatenate([t, tb])
+    label = np.concatenate([np.ones(t.size, bool), np.zeros(tb.size, bool)])
+    order = np.argsort(all_t, kind="stable")
+    return all_pts[order], all_t[order], label[order]

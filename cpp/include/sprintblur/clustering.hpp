@@ -1,0 +1,15 @@
+#pragma once
+// Euclidean clustering: connected components of the graph joining points closer than
+// `tolerance`. Used to split a frame into objects when finding the runner in a full scene.
+#include <cstdint>
+#include <vector>
+
+#include "sprintblur/cloud.hpp"
+
+namespace sprintblur {
+
+// Returns a label per point: clusters numbered 0, 1, ... by decreasing size (ties: by the
+// smallest point index), -1 for points in clusters smaller than `min_size`.
+std::vector<std::int32_t> euclidean_clusters(CloudView cloud, double tolerance, std::size_t min_size);
+
+}  // namespace sprintblur

@@ -1,0 +1,169 @@
+"""Finding the runner in a full scene (paper III-B: "extracting the target sprinter from the
+surrounding environment").
+
+1. A static background model: the scene is cut into time windows and voxelised; a voxel
+   occupied in at least ``static_fraction`` of the windows is background (track, fences,
+   stands). A runner passes through a voxel within a window or two.
+2. An optional lane box crops what is left.
+3. Each frame's foreground is split into Euclidean clusters (the C++ core's kd-tree).
+4. The runner is followed from frame to frame: the clusters near the position predicted
+   from its last two sightings (constant velocity) make up the runner; when it is lost, the
+   largest person-sized group of clusters starts the track again.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+from . import _core
+from ._validation import as_points, as_times
+from .frames import split_frames
+
+
+@dataclass(frozen=True)
+class ExtractionConfig:
+    voxel_size: float = 0.15         # m, background voxels
+    window: float = 0.5              # s, occupancy windows of the background model
+    static_fraction: float = 0.5     # occupied in at least this share of windows -> background
+    lane_box: Optional[tuple] = None  # ((x0, x1), (y0, y1), (z0, z1)) kept, track axes
+    cluster_tolerance: float = 0.25  # m, points closer than this join one cluster
+    min_cluster_points: int = 3
+    gate: float = 1.0                # m, horizontal reach of the runner around its centroid
+    min_height: float = 0.5          # m, vertical extent a person-sized group must have
+    max_width: float = 1.6           # m, lateral extent a person-sized group may have
+    min_points: int = 20             # fewer points in a frame: the runner is not seen there
+
+    def __post_init__(self):
+        for name in ("voxel_size", "window", "cluster_tolerance", "gate", "min_height", "max_width"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
+        if not 0 < self.static_fraction <= 1:
+            raise ValueError(f"static_fraction must be in (0, 1], got {self.static_fraction!r}")
+        if self.lane_box is not None:
+            box = np.asarray(self.lane_box, dtype=float)
+            if box.shape != (3, 2) or not (box[:, 0] < box[:, 1]).all():
+                raise ValueError("lane_box must be ((x0, x1), (y0, y1), (z0, z1)) with x0 < x1 etc.")
+
+
+@dataclass
+class ExtractionResult:
+    mask: np.ndarray          # (N,) True for the runner's points in the input stream
+    frame_indices: list       # per frame: the runner's indices into the input stream
+    centroids: np.ndarray     # (F, 3), NaN where the runner was not seen
+    background: np.ndarray    # (N,) True for points of the static background
+    frames: list              # the Frame objects the stream was cut into
+
+    def runner_points(self, points):
+        return [np.asarray(points)[idx] for idx in self.frame_indices]
+
+
+def _voxel_keys(points: np.ndarray, size: float) -> np.ndarray:
+    cells = np.floor(points / size).astype(np.int64) + (1 << 20)
+    return (cells[:, 0] << 42) | (cells[:, 1] << 21) | cells[:, 2]
+
+
+def background_mask(points, times, voxel_size=0.15, window=0.5, static_fraction=0.5) -> np.ndarray:
+    """True for points in voxels occupied during at least ``static_fraction`` of the windows."""
+    data, _ = as_points(points)
+    t = as_times(times, data.shape[0])
+    if data.shape[0] == 0:
+        return np.zeros(0, bool)
+    span = float(t[-1] - t[0])
+    # Too few windows and a passing runner would fill a large share of them.
+    window = min(window, span / 6.0) if span > 0 else window
+    win = np.floor((t - t[0]) / window).astype(np.int64) if span > 0 else np.zeros(t.size, np.int64)
+    n_windows = int(win.max()) + 1
+    keys = _voxel_keys(data, voxel_size)
+    pairs = np.unique(np.stack([keys, win], axis=1), axis=0)  # (voxel, window) occupied
+    voxels, counts = np.unique(pairs[:, 0], return_counts=True)
+    static = voxels[counts >= static_fraction * n_windows]
+    return np.isin(keys, static)
+
+
+def _group_stats(points):
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    return points.mean(axis=0), hi - lo
+
+
+def extract_runner(points, times, config: Optional[ExtractionConfig] = None,
+                   frame_duration: float = 0.05) -> ExtractionResult:
+    """The runner's points in every frame of a full-scene stream (track axes, seconds)."""
+    cfg = config or ExtractionConfig()
+    data, _ = as_points(points)
+    t = as_times(times, data.shape[0])
+    background = background_mask(data, t, cfg.voxel_size, cfg.window, cfg.static_fraction)
+    candidate = ~background
+    if cfg.lane_box is not None:
+        box = np.asarray(cfg.lane_box, dtype=float)
+        candidate &= ((data >= box[:, 0]) & (data <= box[:, 1])).all(axis=1)
+    frames = split_frames(data, t, frame_duration)
+    mask = np.zeros(data.shape[0], bool)
+    frame_indices, centroids = [], np.full((len(frames), 3), np.nan)
+    history: list = []  # (time, centroid) of the last sightings
+    for k, frame in enumerate(frames):
+        idx = frame.source_indices[candidate[frame.source_indices]]
+        chosen = np.zeros(0, np.int64)
+        if idx.size >= cfg.min_points:
+            pts = data[idx]
+            labels = _core.euclidean_clusters(pts, cfg.cluster_tolerance, cfg.min_cluster_points)
+            chosen = _follow(pts, labels, history, frame.t_ref, cfg)
+            chosen = idx[chosen]
+        if chosen.size >= cfg.min_points:
+            centroids[k] = data[chosen].mean(axis=0)
+            history = (history + [(frame.t_ref, centroids[k])])[-2:]
+            mask[chosen] = True
+        else:
+            chosen = np.zeros(0, np.int64)
+        frame_indices.append(chosen)
+    return ExtractionResult(mask, frame_indices, centroids, background, frames)
+
+
+def _follow(pts, labels, history, t_now, cfg) -> np.ndarray:
+    """Positions (into pts) of the runner in this frame, or an empty array."""
+    n_clusters = int(labels.max()) + 1 if labels.size else 0
+    if n_clusters == 0:
+        return np.zeros(0, np.int64)
+    members = [np.flatnonzero(labels == c) for c in range(n_clusters)]
+    cents = np.array([pts[m].mean(axis=0) for m in members])
+
+    def group_near(centre):
+        d = np.hypot(cents[:, 0] - centre[0], cents[:, 1] - centre[1])
+        return np.flatnonzero(d <= cfg.gate)
+
+    def person_sized(sel):
+        _, extent = _group_stats(pts[np.concatenate([members[c] for c in sel])])
+        return extent[2] >= cfg.min_height and extent[1] <= cfg.max_width
+
+    if history:
+        if len(history) == 2 and history[1][0] > history[0][0]:
+            (t0, c0), (t1, c1) = history
+            velocity = (c1 - c0) / (t1 - t0)
+            predicted = c1 + velocity * (t_now - t1)
+        else:
+            predicted = history[-1][1]
+        sel = group_near(predicted)
+        if sel.size:
+            # Re-centre on what was found, then take in the limbs around it.
+            centre = np.concatenate([pts[members[c]] for c in sel]).mean(axis=0)
+            sel = group_near(centre)
+            if person_sized(sel):
+                return np.concatenate([members[c] for c in sel])
+    # (Re)start: the largest cluster that, with its neighbours, is person-sized.
+    for c in range(n_clusters):
+        sel = group_near(cents[c])
+        if person_sized(sel):
+            return np.concatenate([members[c] for c in sel])
+    return np.zeros(0, np.int64)
+
+
+def precision_recall(predicted_mask, true_mask) -> tuple[float, float]:
+    """Runner-point precision and recall of an extraction against ground-truth labels."""
+    p = np.asarray(predicted_mask, bool)
+    g = np.asarray(true_mask, bool)
+    tp = float(np.count_nonzero(p & g))
+    precision = tp / max(np.count_nonzero(p), 1)
+    recall = tp / max(np.count_nonzero(g), 1)
+    return precision, recall
