@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Sets up everything sprintblur needs on a Debian machine: the system libraries (PCL, Eigen,
 # nanoflann, Catch2), then the package itself with `pip install .`.
-#   SPRINTBLUR_EXTRAS   pip extras to install (default: test)
+#   SPRINTBLUR_EXTRAS   pip extras to install (default: test,recognition)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -19,6 +19,12 @@ fi
 
 PYTHON=${PYTHON:-python3}
 command -v cmake >/dev/null || "$PYTHON" -m pip install -q "cmake>=3.18"
-extras=${SPRINTBLUR_EXTRAS:-test}
+# PyTorch for the recognition study, pinned: this machine image serves 2.13.0 as a CPU build,
+# where an open range could pull a CUDA build of several GB.
+if ! "$PYTHON" -c "import torch" 2>/dev/null; then
+  echo "setup: pip install torch==2.13.0"
+  "$PYTHON" -m pip install -q "torch==2.13.0"
+fi
+extras=${SPRINTBLUR_EXTRAS:-test,recognition}
 echo "setup: pip install .[${extras}]"
 "$PYTHON" -m pip install -q ".[${extras}]"

@@ -145,3 +145,24 @@ def test_batch_errors_name_the_frame():
         sprintblur.correct_frames([np.zeros((3, 3)), np.full((3, 3), np.nan)], 0.1, 0.1, 0.1)
     with pytest.raises(ValueError, match=r"r_t\[1\]"):
         sprintblur.correct_frames([np.zeros((3, 3))] * 2, [0.1, -1.0], 0.1, 0.1)
+
+
+def test_heavy_work_releases_the_gil():
+    # While one thread runs a long correction, Python code in another thread keeps running:
+    # with the GIL held it could not take a single step until the call returned.
+    big = runner_like_cloud(150000, seed=11)
+    started, done = threading.Event(), threading.Event()
+    steps = 0
+
+    def work():
+        started.set()
+        sprintblur.correct_frame(big, 2.0, 0.5, 0.5)  # large region: a long call
+        done.set()
+
+    t = threading.Thread(target=work)
+    t.start()
+    started.wait()
+    while not done.is_set():
+        steps += 1
+    t.join()
+    assert steps > 1000
