@@ -26,6 +26,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--num-points", type=int, default=1024, help="points per shape (default: %(default)s)")
     p.add_argument("--seed", type=int, default=0, help="default: %(default)s")
     p.add_argument("--threads", type=int, default=0, help="torch threads, 0 = torch's default")
+    p.add_argument("--precision", choices=("fp32", "bf16"), default="fp32",
+                   help="bf16: matrix products in bfloat16 under autocast, several times faster on CPUs "
+                        "with AMX; evaluation stays float32 (default: %(default)s)")
     p.add_argument("--stop-after-minutes", type=float, default=0.0,
                    help="stop cleanly after the epoch that passes this many minutes (0 = never)")
 
@@ -36,7 +39,7 @@ def run(args) -> int:
     cfg = TrainConfig(data=args.data, out=args.out, epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
                       weight_decay=args.weight_decay, lr_step=args.lr_step, lr_gamma=args.lr_gamma,
                       num_points=args.num_points, seed=args.seed, threads=args.threads,
-                      stop_after_minutes=args.stop_after_minutes)
+                      stop_after_minutes=args.stop_after_minutes, precision=args.precision)
     result = train(cfg, log=lambda s: print(s, flush=True))
     best = result["best"]
     print(f"done: {result['epochs_done']} epochs, best test accuracy {best['overall']:.4f} at epoch {best['epoch']}")

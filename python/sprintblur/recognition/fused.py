@@ -24,11 +24,12 @@ class _BNReLUMax(torch.autograd.Function):
         a = gamma * rstd
         b = beta - a * mean
         z = y.view(groups, k, c)
-        zmax, imax = z.max(dim=1)
-        zmin, imin = z.min(dim=1)
-        pos = a >= 0
-        sel = torch.where(pos, zmax, zmin)
-        idx = torch.where(pos, imax, imin)
+        sel, idx = z.max(dim=1)
+        neg = torch.nonzero(a < 0).flatten()
+        if neg.numel():  # usually few channels have a negative scale: take their minimum only
+            zmin, imin = z.index_select(2, neg).min(dim=1)
+            sel[:, neg] = zmin
+            idx[:, neg] = imin
         pre = a * sel + b
         out = pre.clamp_min(0)
         ctx.save_for_backward(y, sel, idx, pre > 0, gamma, mean, rstd)
@@ -41,7 +42,7 @@ class _BNReLUMax(torch.autograd.Function):
         rows, c = y.shape
         groups = ctx.groups
         k = rows // groups
-        g = gout * active                      # d loss / d (BN output) at the selected rows
+        g = gout.to(y.dtype) * active                      # d loss / d (BN output) at the selected rows
         xhat_sel = (sel - mean) * rstd
         dgamma = (g * xhat_sel).sum(0)
         dbeta = g.sum(0)
@@ -66,6 +67,8 @@ class BNReLUMax(nn.Module):
 
     def forward(self, y: torch.Tensor, groups: int) -> torch.Tensor:
         bn = self.bn
+        if y.dtype in (torch.bfloat16, torch.float16):
+            y = y.float()  # statistics and gradients in float32 under reduced-precision autocast
         if y.dim() != 2 or y.shape[0] % groups:
             raise ValueError(f"expected (groups * k, C) rows, got {tuple(y.shape)} for {groups} groups")
         if self.training:
@@ -80,4 +83,5 @@ class BNReLUMax(nn.Module):
                 bn.num_batches_tracked += 1
         else:
             mean, var = bn.running_mean, bn.running_var
-        return _BNReLUMax.apply(y, bn.weight, bn.bias, mean, var, bn.eps, groups, self.training)
+        with torch.autocast("cpu", enabled=False):
+            return _BNReLUMax.apply(y, bn.weight, bn.bias, mean, var, bn.eps, groups, self.training)

@@ -40,6 +40,7 @@ class TrainConfig:
     threads: int = 0
     max_steps_per_epoch: int = 0      # 0 = the whole split (a smaller number is for tests)
     stop_after_minutes: float = 0.0   # 0 = never; otherwise stop cleanly after the epoch that passes it
+    precision: str = "fp32"           # "bf16": matrix products in bfloat16 (autocast); fast on CPUs with AMX
     classes: tuple = field(default_factory=lambda: CLASSES)
 
     def validate(self):
@@ -50,6 +51,8 @@ class TrainConfig:
             raise ValueError("batch_size must be >= 2 (batch norm needs two samples)")
         if not (self.lr > 0 and self.weight_decay >= 0 and 0 < self.lr_gamma <= 1):
             raise ValueError("need lr > 0, weight_decay >= 0 and 0 < lr_gamma <= 1")
+        if self.precision not in ("fp32", "bf16"):
+            raise ValueError(f"precision must be 'fp32' or 'bf16', got {self.precision!r}")
         if self.num_points < 512:
             raise ValueError(f"num_points must be >= 512 (the first layer samples 512), got {self.num_points}")
 
@@ -143,8 +146,9 @@ def train(config: TrainConfig, log=print) -> dict:
             y = torch.from_numpy(train_set.labels[idx])
             start = torch.from_numpy(rng.integers(0, config.num_points, len(idx)))
             opt.zero_grad(set_to_none=True)
-            logits = model(x, start)
-            loss = F.cross_entropy(logits, y)
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=config.precision == "bf16"):
+                logits = model(x, start)
+            loss = F.cross_entropy(logits.float(), y)
             loss.backward()
             opt.step()
             loss_sum += float(loss.detach()) * len(idx)
