@@ -1,0 +1,222 @@
+"""Reading Livox LVX2 v2.0 files (Livox Viewer 2: Mid-360, HAP) into a PointRecording.
+
+Layout (little-endian, packed): public header as LVX v1.1 with version {2,0,0,0}; private
+header (u32 frame duration ms, u8 device count); device info 63 bytes each; frames of a
+24-byte header (u64 current_offset, u64 next_offset, u64 frame_index) and packages up to
+next_offset. A package is a 27-byte header (version, u32 lidar_id, lidar_type,
+timestamp_type, u64 timestamp ns, u16 udp_counter, data_type, u32 length of the points in
+bytes, frame_counter, 4 reserved) and ``length`` bytes of points: type 1 = i32 x, y, z mm,
+reflectivity, tag (14 bytes); type 2 = i16 x, y, z cm, reflectivity, tag (8 bytes).
+
+LVX2 stores no per-point time either; point i of a package is put at
+``timestamp + i * interval`` with the interval from the device's point rate (Mid-360
+200,000 pts/s -> 5,000 ns; HAP 452,000 pts/s -> 2,212 ns), or ``point_interval_ns`` if given.
+Memory-mapped and decoded in blocks like ``lvx_reader``.
+"""
+from __future__ import annotations
+
+import struct
+
+import numpy as np
+
+from .lvx_reader import MAGIC, MAX_DEVICES, PUBLIC_HEADER, SIGNATURE, _File, _err
+from .recording import PointRecording
+
+PRIVATE_HEADER = struct.Struct("<IB")
+DEVICE_INFO = struct.Struct("<16s16sIBBB6f")      # 63 bytes
+FRAME_HEADER = struct.Struct("<QQQ")
+PACKAGE_HEADER_DTYPE = np.dtype([("version", "u1"), ("lidar_id", "<u4"), ("lidar_type", "u1"),
+                                 ("timestamp_type", "u1"), ("timestamp", "<u8"), ("udp_counter", "<u2"),
+                                 ("data_type", "u1"), ("length", "<u4"), ("frame_counter", "u1"),
+                                 ("reserved", "u1", (4,))])
+assert DEVICE_INFO.size == 63 and PACKAGE_HEADER_DTYPE.itemsize == 27
+_DT_OFF = PACKAGE_HEADER_DTYPE.fields["data_type"][1]
+_LEN_OFF = PACKAGE_HEADER_DTYPE.fields["length"][1]
+
+POINT_DTYPES = {
+    1: (np.dtype([("x", "<i4"), ("y", "<i4"), ("z", "<i4"), ("reflectivity", "u1"), ("tag", "u1")]), 0.001),
+    2: (np.dtype([("x", "<i2"), ("y", "<i2"), ("z", "<i2"), ("reflectivity", "u1"), ("tag", "u1")]), 0.01),
+}
+DEVICE_TYPES = {9: "mid-360", 10: "hap"}
+POINT_INTERVAL_NS = {9: 5_000, 10: 2_212}
+MAX_PACKAGE_POINTS = 100_000   # a UDP packet holds well under 1,500 bytes of points
+DECODE_BLOCK = 16384
+
+
+def _u32(buf, pos):
+    return int(buf[pos:pos + 4].view("<u4")[0])
+
+
+def _frame_packages(f, start, end, allow_truncated):
+    h = PACKAGE_HEADER_DTYPE.itemsize
+    if start == end:
+        return np.zeros(0, np.int64), False
+    if start + h <= end:
+        length = _u32(f.buf, start + _LEN_OFF)
+        s = h + length
+        if length and (end - start) % s == 0:
+            off = start + s * np.arange((end - start) // s, dtype=np.int64)
+            same_type = (f.buf[start + _DT_OFF:end:s] == f.buf[start + _DT_OFF]).all()
+            lens = np.ascontiguousarray(f.buf[off[:, None] + _LEN_OFF + np.arange(4)]).view("<u4").reshape(-1)
+            if same_type and (lens == length).all():
+                return off, False
+    offsets, pos = [], start
+    while pos < end:
+        if pos + h > end:
+            if allow_truncated:
+                return np.array(offsets, np.int64), True
+            raise _err(f.path, f"truncated package header at byte {pos}")
+        length = _u32(f.buf, pos + _LEN_OFF)
+        if pos + h + length > end:
+            if allow_truncated:
+                return np.array(offsets, np.int64), True
+            raise _err(f.path, f"truncated package at byte {pos}: length {length} runs past its frame "
+                               f"({end - pos - h} bytes left)")
+        offsets.append(pos)
+        pos += h + length
+    return np.array(offsets, np.int64), False
+
+
+def _index(f, allow_truncated):
+    path = f.path
+    if f.size < PUBLIC_HEADER.size + PRIVATE_HEADER.size:
+        raise _err(path, f"too short for an LVX2 file ({f.size} bytes)")
+    sig, v0, v1, v2, v3, magic = PUBLIC_HEADER.unpack_from(f.mm, 0)
+    if not sig.startswith(SIGNATURE) or sig[len(SIGNATURE):].strip(b"\0"):
+        raise _err(path, f"not an LVX2 file (signature {sig!r})")
+    if magic != MAGIC:
+        raise _err(path, f"bad LVX2 magic 0x{magic:08X} (expected 0x{MAGIC:08X})")
+    if v0 != 2:
+        raise _err(path, f"LVX version {v0}.{v1}.{v2}.{v3} is not LVX2")
+    frame_ms, count = PRIVATE_HEADER.unpack_from(f.mm, PUBLIC_HEADER.size)
+    if count > MAX_DEVICES:
+        raise _err(path, f"absurd device count {count}")
+    pos = PUBLIC_HEADER.size + PRIVATE_HEADER.size
+    devices = []
+    for i in range(count):
+        if pos + DEVICE_INFO.size > f.size:
+            raise _err(path, f"truncated device info {i} at byte {pos}")
+        sn, hub, lidar_id, lidar_type, dtype, ext, *pose = DEVICE_INFO.unpack_from(f.mm, pos)
+        devices.append({"lidar_id": lidar_id, "lidar_type": lidar_type, "type_code": dtype,
+                        "type": DEVICE_TYPES.get(dtype, f"unknown ({dtype})"),
+                        "serial": sn.split(b"\0", 1)[0].decode("ascii", "replace"),
+                        "hub_serial": hub.split(b"\0", 1)[0].decode("ascii", "replace"),
+                        "extrinsics": {"enabled": bool(ext),
+                                       **dict(zip(("roll", "pitch", "yaw", "x", "y", "z"), map(float, pose)))}})
+        pos += DEVICE_INFO.size
+    frames, offsets, first, truncated = [], [], [0], False
+    while pos < f.size:
+        if pos + FRAME_HEADER.size > f.size:
+            if allow_truncated:
+                truncated = True
+                break
+            raise _err(path, f"truncated frame header at byte {pos}")
+        cur, nxt, idx = FRAME_HEADER.unpack_from(f.mm, pos)
+        if cur != pos:
+            raise _err(path, f"frame header at byte {pos} gives current_offset {cur}")
+        if nxt == 0:
+            nxt = f.size
+        if nxt < pos + FRAME_HEADER.size:
+            raise _err(path, f"frame at byte {pos}: next_offset {nxt} does not move forward")
+        cut = nxt > f.size
+        if cut and not allow_truncated:
+            raise _err(path, f"frame at byte {pos}: next_offset {nxt} is past the end of the file "
+                             f"({f.size} bytes; truncated file?)")
+        off, partial = _frame_packages(f, pos + FRAME_HEADER.size, min(nxt, f.size), allow_truncated)
+        frames.append(idx)
+        offsets.append(off)
+        first.append(first[-1] + len(off))
+        if cut or partial:
+            truncated = True
+            break
+        pos = nxt
+    off = np.concatenate(offsets) if offsets else np.zeros(0, np.int64)
+    h = PACKAGE_HEADER_DTYPE.itemsize
+    hdr = np.ascontiguousarray(f.buf[off[:, None] + np.arange(h)]).view(PACKAGE_HEADER_DTYPE).reshape(-1) \
+        if len(off) else np.zeros(0, PACKAGE_HEADER_DTYPE)
+    for name, test, what in (("data_type", lambda v: ~np.isin(v, list(POINT_DTYPES)), "unknown point data type"),):
+        bad = test(hdr[name])
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise _err(path, f"{what} {int(hdr[name][i])} in the package at byte {int(off[i])}")
+    sizes = np.array([0, POINT_DTYPES[1][0].itemsize, POINT_DTYPES[2][0].itemsize])[hdr["data_type"]]
+    bad = (hdr["length"] % np.maximum(sizes, 1) != 0) | (hdr["length"] // np.maximum(sizes, 1) > MAX_PACKAGE_POINTS)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise _err(path, f"package at byte {int(off[i])}: length {int(hdr['length'][i])} is no whole number of "
+                         f"type-{int(hdr['data_type'][i])} points of {int(sizes[i])} bytes, or absurd")
+    known = np.array([d["lidar_id"] for d in devices], np.int64)
+    bad = ~np.isin(hdr["lidar_id"].astype(np.int64), known)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise _err(path, f"package at byte {int(off[i])} is from lidar {int(hdr['lidar_id'][i])}, "
+                         f"which the file does not list")
+    if (hdr["timestamp"] > np.iinfo(np.int64).max).any():
+        raise _err(path, "package timestamp does not fit in int64 ns")
+    return dict(version=(v0, v1, v2, v3), frame_ms=int(frame_ms), devices=devices, frames=np.array(frames, np.int64),
+                first=np.array(first, np.int64), offset=off, hdr=hdr, truncated=truncated)
+
+
+def read_lvx2(path, *, point_interval_ns=None, time_window=None, max_points=None,
+              allow_truncated=False) -> PointRecording:
+    """Read an LVX2 file; options as ``lvx_reader.read_lvx``."""
+    with _File(path) as f:
+        ix = _index(f, allow_truncated)
+        hdr, off = ix["hdr"], ix["offset"]
+        ns = hdr["timestamp"].astype(np.int64)
+        origin = int(ns.min()) if len(ns) else 0
+        sel = np.arange(len(off))
+        if time_window is not None:
+            rel = (ns - origin) * 1e-9
+            sel = sel[(rel <= time_window[1]) & (rel >= time_window[0] - 0.01)]
+        sizes = np.array([0, POINT_DTYPES[1][0].itemsize, POINT_DTYPES[2][0].itemsize])
+        counts = (hdr["length"][sel] // sizes[hdr["data_type"][sel]]).astype(np.int64)
+        if max_points is not None:
+            sel = sel[:np.searchsorted(np.cumsum(counts), int(max_points)) + 1]
+            counts = counts[:len(sel)]
+        starts = np.concatenate([[0], np.cumsum(counts)])
+        n = int(starts[-1])
+        points = np.empty((n, 3), np.float64)
+        time_ns = np.empty(n, np.int64)
+        refl = np.empty(n, np.uint8)
+        tag = np.empty(n, np.uint8)
+        by_id = {d["lidar_id"]: d["type_code"] for d in ix["devices"]}
+        h = PACKAGE_HEADER_DTYPE.itemsize
+        keys = hdr["data_type"][sel].astype(np.int64) * (1 << 33) + hdr["length"][sel].astype(np.int64)
+        for key in np.unique(keys):
+            group = np.flatnonzero(keys == key)
+            d, length = int(key >> 33), int(key & ((1 << 33) - 1))
+            dt, scale = POINT_DTYPES[d]
+            m = length // dt.itemsize
+            for b in range(0, len(group), DECODE_BLOCK):
+                g = group[b:b + DECODE_BLOCK]
+                pk = sel[g]
+                recs = np.ascontiguousarray(f.buf[off[pk][:, None] + h + np.arange(length)]).view(dt).reshape(len(g), m)
+                dst = (starts[g][:, None] + np.arange(m)).reshape(-1)
+                points[dst] = np.stack([recs[a].astype(np.float64) * scale for a in "xyz"], axis=-1).reshape(-1, 3)
+                refl[dst] = recs["reflectivity"].reshape(-1)
+                tag[dst] = recs["tag"].reshape(-1)
+                if point_interval_ns is not None:
+                    step = np.full(len(g), int(point_interval_ns), np.int64)
+                else:
+                    types = [by_id[int(i)] for i in hdr["lidar_id"][pk]]
+                    missing = [t for t in set(types) if t not in POINT_INTERVAL_NS]
+                    if missing:
+                        raise _err(path, f"no known point interval for device type {missing[0]}; pass point_interval_ns")
+                    step = np.array([POINT_INTERVAL_NS[t] for t in types], np.int64)
+                time_ns[dst] = (ns[pk][:, None] + np.arange(m) * step[:, None]).reshape(-1)
+    rec = PointRecording(points, (time_ns - origin) * 1e-9, time_ns=time_ns, reflectivity=refl, tag=tag,
+                         device=dict(ix["devices"][0]) if len(ix["devices"]) == 1 else
+                         {"type": "multiple", "devices": ix["devices"]},
+                         metadata={"format": "lvx2", "version": ".".join(map(str, ix["version"])),
+                                   "frame_duration_ms": ix["frame_ms"], "time_origin_ns": origin,
+                                   "time_source": "package timestamp + index x point interval of the device",
+                                   "devices": ix["devices"], "n_packages": int(len(sel)),
+                                   "truncated": ix["truncated"]})
+    if time_window is not None:
+        rec = rec.subset((rec.times >= time_window[0]) & (rec.times < time_window[1]))
+        rec.metadata["time_window"] = tuple(map(float, time_window))
+    if max_points is not None and len(rec) > max_points:
+        rec = rec.subset(slice(0, int(max_points)))
+        rec.metadata["limited_to_max_points"] = int(max_points)
+    return rec
