@@ -217,3 +217,26 @@ def test_default_run_generates_within_a_minute(tmp_path):
     assert np.all(c > 50)
     assert c[:53].mean() > 2.5 * c[53:].mean()     # closer in the first half (paper: 1,859 vs 615)
     assert r.velocity[-1] > 9.0
+
+
+def test_region_mask_and_chain_evaluation():
+    from sprintblur.sim.evaluate import evaluate, frames_of
+    from sprintblur.sim.figures import runner_tracks
+    r = simulate(n_frames=4, t_start=2.5, seed=1)
+    region = r.runner_region_mask(0.3)
+    runner = r.labels == RUNNER
+    assert np.all(region[runner]) and not np.any(region[r.labels == GROUND])
+    assert region.sum() >= runner.sum()
+    frames = frames_of(r, "region")
+    assert [len(p) for p, _ in frames] == [int((region & r.frame_mask(k)).sum()) for k in range(4)]
+    raw = evaluate(r, "none", frames=frames)
+    sor = evaluate(r, "sor", frames=frames)
+    assert len(raw["per_frame"]) == 4
+    assert all(a["n_points"] >= b["n_points"] for a, b in zip(raw["per_frame"], sor["per_frame"]))
+    # The raw frames are longer along x than the blur-free truth at speed.
+    assert raw["summary"]["all"]["depth"] > raw["summary"]["all"]["depth_true"]
+    with pytest.raises(ValueError, match="selection"):
+        frames_of(r, "everything")
+    count, cen, head = runner_tracks(r)
+    assert np.array_equal(count, r.runner_counts())
+    assert np.all(head[:, 2] > cen[:, 2])

@@ -10,6 +10,7 @@ EPILOG = """examples:
   sprintblur simulate --out fast --frames 40 --v-max 11 --seed 3
   sprintblur simulate --out curve --curve-radius 60 --drift 0.01
   sprintblur simulate --default                  # build (or find) the cached default run
+  sprintblur simulate --default --figures figs --evaluate
 
 The folder gets recording.lvx (LVX v1.1, Tele-15, data type 2, 50 ms frames) and
 recording.truth.npz (labels, ground truth, metadata). Points in the LVX file are in the
@@ -37,6 +38,12 @@ def register(sub) -> None:
     p.add_argument("--sensor-distance", type=float, default=None, help="sensor distance behind the start line (m, default 10)")
     p.add_argument("--sensor-height", type=float, default=None, help="sensor height (m, default 0.8)")
     p.add_argument("--no-background", action="store_true", help="leave out the lane-side objects and stands")
+    p.add_argument("--figures", type=Path, default=None,
+                   help="also write PNG figures (points per frame, displacement, head y/z, frame views; "
+                        "needs matplotlib) into this folder")
+    p.add_argument("--evaluate", action="store_true",
+                   help="also run the chain (none, sor, previous, proposed) on the ideal runner extraction "
+                        "and print the metrics per half of the run")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.set_defaults(func=run)
 
@@ -86,10 +93,28 @@ def run(args) -> int:
         "runner_points_per_frame_second_half": float(counts[h:].mean()),
         "generation_seconds": rec.generation_seconds, "config_key": rec.config.key(),
     }
+    if args.figures is not None:
+        from ..sim.figures import make_figures
+        summary["figures"] = [str(p) for p in make_figures(rec, args.figures)]
+    if args.evaluate:
+        from ..sim.evaluate import evaluate, frames_of
+        frames = frames_of(rec, "region")
+        summary["evaluation"] = {}
+        for method in ("none", "sor", "previous", "proposed"):
+            s = evaluate(rec, method, frames=frames)["summary"]
+            summary["evaluation"][method] = {half: s[half] for half in ("first_half", "second_half")}
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
         print(f"wrote {folder}/recording.lvx and recording.truth.npz: {summary['frames']} frames, "
               f"{summary['points']} returns; runner points per frame {summary['runner_points_per_frame_first_half']:.0f} "
               f"(first half) / {summary['runner_points_per_frame_second_half']:.0f} (second half)")
+        for path in summary.get("figures", []):
+            print(f"figure: {path}")
+        if "evaluation" in summary:
+            cols = ("n_points", "mean_error", "p95_error", "chamfer_visible", "depth", "depth_true")
+            print(f"{'method':10s} {'half':12s} " + " ".join(f"{c:>15s}" for c in cols))
+            for method, halves in summary["evaluation"].items():
+                for half, vals in halves.items():
+                    print(f"{method:10s} {half:12s} " + " ".join(f"{vals[c]:15.3f}" for c in cols))
     return 0

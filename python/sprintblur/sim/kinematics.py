@@ -47,7 +47,7 @@ class SprintParams:
     lean_end: float = 8.0          # trunk lean at top speed (deg)
     tau_lean: float = 1.0          # lean time constant (s)
     crouch_tau: float = 0.35       # how fast the extra crouch flexion fades (s)
-    sway: float = 0.02             # lateral pelvis sway amplitude (m)
+    sway: float = 0.03             # lateral pelvis sway amplitude (m)
     bounce: float = 0.025          # vertical pelvis oscillation amplitude at top speed (m)
     trunk_rotation: float = 7.0    # pelvis / shoulder counter-rotation (deg)
     arm_swing: float = 55.0        # shoulder swing amplitude at top speed (deg)

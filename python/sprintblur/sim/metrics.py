@@ -66,8 +66,10 @@ def frame_metrics(points, truth: FrameTruth, index=None) -> dict:
     p95_error (distance of each such point to its truth); chamfer_visible (Chamfer
     distance to the visible true surface) and chamfer_surface (to the whole surface);
     surface_to_points (mean distance from the visible surface to the nearest point);
-    depth (apparent extent along x, robust), depth_true (the visible true surface's),
-    depth_error = depth - depth_true.
+    depth (apparent extent along x, robust) against depth_true, the same extent of the
+    truth of all the frame's input points that have one (the body points the beams hit,
+    at the reference time: the same sampling, without the blur); depth_error = depth -
+    depth_true; depth_surface, the extent of the visible true surface (area-uniform).
     """
     p = _as_points(points, "points")
     m = len(truth.truth)
@@ -94,7 +96,8 @@ def frame_metrics(points, truth: FrameTruth, index=None) -> dict:
         "chamfer_surface": chamfer(p, truth.surface) if len(p) else float("nan"),
         "surface_to_points": float(cKDTree(p).query(vis)[0].mean()) if len(p) and len(vis) else float("nan"),
         "depth": depth_along_x(p),
-        "depth_true": depth_along_x(vis),
+        "depth_true": depth_along_x(truth.truth[np.all(np.isfinite(truth.truth), axis=1)]),
+        "depth_surface": depth_along_x(vis),
     }
     out["depth_error"] = out["depth"] - out["depth_true"]
     return out

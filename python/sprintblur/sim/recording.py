@@ -107,19 +107,48 @@ class Recording:
         f = self.frame[self.labels == RUNNER]
         return np.bincount(f, minlength=self.n_frames)[: self.n_frames]
 
-    def frame_truth(self, k: int, runner_only: bool = True) -> FrameTruth:
+    def runner_region_mask(self, margin: float = 0.3) -> np.ndarray:
+        """What an ideal extraction of the runner keeps: the runner's points and every other
+        non-ground point within ``margin`` of one of them in the same frame (the stray and
+        mixed returns around the body that outlier removal is for)."""
+        from scipy.spatial import cKDTree
+
+        if not (margin >= 0):
+            raise ValueError("margin must be >= 0")
+        p = self.points_track()
+        frame = self.frame
+        out = self.labels == RUNNER
+        others = np.flatnonzero((self.labels != RUNNER) & (self.labels != LABELS.index("ground")))
+        if margin > 0 and len(others):
+            fr_o = frame[others]
+            for k in np.unique(fr_o):
+                run = np.flatnonzero(out & (frame == k))
+                cand = others[fr_o == k]
+                if len(run) == 0:
+                    continue
+                d, _ = cKDTree(p[run]).query(p[cand], distance_upper_bound=margin)
+                out[cand[np.isfinite(d)]] = True
+        return out
+
+    def frame_truth(self, k: int, runner_only: bool = True, mask=None) -> FrameTruth:
         """Ground truth of frame k; its input points are the frame's runner points (in
-        stream order) if ``runner_only``, else all of the frame's points."""
+        stream order) if ``runner_only``, else all of the frame's points; or the frame's
+        points selected by ``mask`` (over all points) if given."""
         m = self.frame_mask(k)
-        if runner_only:
+        if mask is not None:
+            m &= np.asarray(mask, dtype=bool)
+        elif runner_only:
             m &= self.labels == RUNNER
         return FrameTruth(index=int(k), t_ref=float(self.t_ref[k]), truth=self.truth[m], label=self.labels[m],
                           surface=self.surfaces[k].astype(np.float64), visible=self.surface_visible[k])
 
-    def frame_points(self, k: int, runner_only: bool = True, track: bool = True):
-        """(points, times) of frame k, runner points only by default, in track axes."""
+    def frame_points(self, k: int, runner_only: bool = True, track: bool = True, mask=None):
+        """(points, times) of frame k, runner points only by default (or those selected by
+        ``mask``), in track axes unless ``track`` is False."""
         m = self.frame_mask(k)
-        if runner_only:
+        if mask is not None:
+            m &= np.asarray(mask, dtype=bool)
+        elif runner_only:
             m &= self.labels == RUNNER
         p = self.points[m]
         return (self.config.sensor.to_track(p) if track else p), self.times[m]
