@@ -176,6 +176,8 @@ def test_save_load_and_cache(tmp_path):
     assert np.array_equal(a.truth, b.truth, equal_nan=True)
     assert np.array_equal(a.labels, b.labels) and np.array_equal(a.surfaces, b.surfaces)
     assert a.config == b.config
+    assert b.metadata["mounting"] == a.metadata["mounting"] and b.metadata["labels"] == list(a.LABELS)
+    assert b.metadata["mounting"]["x"] == -10.0 and b.metadata["mounting"]["z"] == 0.8
     assert SimConfig(n_frames=2, seed=4).key() != SimConfig(n_frames=2, seed=5).key()
     with pytest.raises(FileExistsError):
         a.save(tmp_path / "sim" / a.config.key())
@@ -222,16 +224,16 @@ def test_default_run_generates_within_a_minute(tmp_path):
 def test_region_mask_and_chain_evaluation():
     from sprintblur.sim.evaluate import evaluate, frames_of
     from sprintblur.sim.figures import runner_tracks
-    r = simulate(n_frames=4, t_start=2.5, seed=1)
+    r = simulate(n_frames=6, t_start=2.5, seed=1)
     region = r.runner_region_mask(0.3)
     runner = r.labels == RUNNER
     assert np.all(region[runner]) and not np.any(region[r.labels == GROUND])
     assert region.sum() >= runner.sum()
     frames = frames_of(r, "region")
-    assert [len(p) for p, _ in frames] == [int((region & r.frame_mask(k)).sum()) for k in range(4)]
+    assert [len(p) for p, _ in frames] == [int((region & r.frame_mask(k)).sum()) for k in range(6)]
     raw = evaluate(r, "none", frames=frames)
     sor = evaluate(r, "sor", frames=frames)
-    assert len(raw["per_frame"]) == 4
+    assert len(raw["per_frame"]) == 6
     assert all(a["n_points"] >= b["n_points"] for a, b in zip(raw["per_frame"], sor["per_frame"]))
     # The raw frames are longer along x than the blur-free truth at speed.
     assert raw["summary"]["all"]["depth"] > raw["summary"]["all"]["depth_true"]

@@ -64,7 +64,7 @@ class Recording:
     velocity: np.ndarray
     generation_seconds: float = float("nan")
     lvx_path: str | None = None
-    metadata: dict = field(default_factory=dict)
+    metadata: dict = field(default_factory=dict)   # config, mounting pose, labels, axes, timing
 
     LABELS = LABELS
 
@@ -178,7 +178,6 @@ class Recording:
                     "track axes (x running direction, y left, z up, origin at the start line on the ground)",
             "generation_seconds": self.generation_seconds,
         }
-        md.update(self.metadata)
         return md
 
     def save(self, directory, overwrite: bool = False) -> Path:
@@ -260,20 +259,22 @@ class Recording:
                    n_packages=n_pk, t_ref=a["t_ref"], surfaces=a["surfaces"], surface_visible=a["surface_visible"],
                    surface_segment=a["surface_segment"], pelvis=a["pelvis"], head_top=a["head_top"],
                    velocity=a["velocity"], generation_seconds=float(md.get("generation_seconds", float("nan"))),
-                   lvx_path=str(lvx), metadata={})
+                   lvx_path=str(lvx), metadata=md)
 
 
 def _from_arrays(cfg: SimConfig, out: dict, seconds: float) -> Recording:
     valid = np.any(out["points_mm"] != 0, axis=1)
     si = np.flatnonzero(valid)
     t = (si * POINT_PERIOD_NS) * 1e-9
-    return Recording(config=cfg, points=out["points_mm"][si].astype(np.float64) * 1e-3, times=t,
+    rec = Recording(config=cfg, points=out["points_mm"][si].astype(np.float64) * 1e-3, times=t,
                      reflectivity=out["reflectivity"][si], tag=out["tag"][si], labels=out["label"][si].astype(np.uint8),
                      truth=out["truth"][si], segment=out["segment"][si], mixed=out["mixed"][si], stream_index=si,
                      n_packages=int(out["n_packages"]), t_ref=out["t_ref"], surfaces=out["surfaces"],
                      surface_visible=out["surface_visible"], surface_segment=out["surface_segment"],
                      pelvis=out["pelvis"], head_top=out["head_top"], velocity=out["velocity"],
                      generation_seconds=seconds)
+    rec.metadata = rec._metadata()
+    return rec
 
 
 def simulate(config: SimConfig | None = None, *, cache: bool = False, cache_dir=None, **overrides) -> Recording:
