@@ -88,3 +88,95 @@ class PointRecording:
 
         rec = self.sorted_by_time()
         return split_frames(rec.points, rec.times, frame_duration, **kwargs)
+
+
+# Field names that formats with named per-point fields (PCD, PLY, CSV, NPZ, PointCloud2) use.
+TIME_NAMES = ("t", "time", "times", "timestamp", "offset_time", "gps_time")
+REFLECTIVITY_NAMES = ("reflectivity", "intensity")
+LINE_NAMES = ("line", "ring", "laser_id", "channel")
+TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
+
+
+def _pick(names, wanted):
+    low = {n.lower(): n for n in names}
+    for w in wanted:
+        if w in low:
+            return low[w]
+    return None
+
+
+def recording_from_fields(fields: dict, *, source: str, fmt: str, time_field=None, time_unit=None,
+                          require_time: bool = False, metadata=None) -> PointRecording:
+    """Build a PointRecording from named per-point columns (x, y, z and friends).
+
+    The time is the first of ``TIME_NAMES`` present (or ``time_field``); float columns are
+    seconds and integer columns nanoseconds unless ``time_unit`` ('s', 'ms', 'us', 'ns') says
+    otherwise. An integer time in ns also becomes ``time_ns``; a ``time_ns`` column is taken
+    as such. Without any time the times are zero and ``metadata["time_source"]`` is None
+    (refused instead with ``require_time``). Fields not understood are kept in
+    ``metadata["fields"]``; a ``frame`` column (written by ``writers``) in ``metadata["frame"]``.
+    """
+    names = list(fields)
+    axes = [_pick(names, (a,)) for a in "xyz"]
+    if None in axes:
+        raise ValueError(f"{source}: no {'/'.join(a for a, n in zip('xyz', axes) if n is None)} field "
+                         f"(fields: {', '.join(names)})")
+    n = len(fields[axes[0]])
+    points = np.empty((n, 3), np.float64)
+    for i, a in enumerate(axes):
+        points[:, i] = fields[a]
+    used = set(axes)
+    meta = {"format": fmt, **(metadata or {})}
+    tname = time_field if time_field is not None else _pick(names, TIME_NAMES)
+    if time_field is not None and time_field not in fields:
+        raise ValueError(f"{source}: no time field {time_field!r} (fields: {', '.join(names)})")
+    ns_name = _pick(names, ("time_ns",))
+    time_ns = None
+    if ns_name is not None:
+        time_ns = np.asarray(fields[ns_name]).astype(np.int64)
+        used.add(ns_name)
+    if tname is not None:
+        col = np.asarray(fields[tname])
+        unit = time_unit or ("s" if np.issubdtype(col.dtype, np.floating) else "ns")
+        if unit not in TIME_UNITS:
+            raise ValueError(f"time_unit must be one of {', '.join(TIME_UNITS)}, got {unit!r}")
+        times = col.astype(np.float64) * TIME_UNITS[unit]
+        if unit == "ns" and np.issubdtype(col.dtype, np.integer) and time_ns is None:
+            time_ns = col.astype(np.int64)
+            origin = int(time_ns.min()) if n else 0
+            times = (time_ns - origin) * 1e-9
+            meta["time_origin_ns"] = origin
+        meta["time_source"] = f"field {tname} ({unit})"
+        used.add(tname)
+    elif time_ns is not None:
+        origin = int(time_ns.min()) if n else 0
+        times = (time_ns - origin) * 1e-9
+        meta["time_origin_ns"] = origin
+        meta["time_source"] = f"field {ns_name} (ns)"
+    else:
+        if require_time:
+            raise ValueError(f"{source}: no time field (looked for {', '.join(TIME_NAMES)}; fields: {', '.join(names)})")
+        times = np.zeros(n)
+        meta["time_source"] = None
+    if times.size and not np.isfinite(times).all():
+        raise ValueError(f"{source}: time field holds NaN or inf")
+    opt = {}
+    for key, cands in (("reflectivity", REFLECTIVITY_NAMES), ("tag", ("tag",)), ("line", LINE_NAMES),
+                       ("return_index", ("return_index",))):
+        name = _pick(names, cands)
+        if name is None:
+            continue
+        v = np.asarray(fields[name])
+        if v.size and (np.nanmin(v) < 0 or np.nanmax(v) > 255):
+            meta[f"{key}_clipped_from"] = name     # wider than a byte: kept whole in metadata
+            meta.setdefault("fields", {})[name] = v
+        opt[key] = np.clip(np.nan_to_num(np.rint(v) if np.issubdtype(v.dtype, np.floating) else v), 0, 255)
+        used.add(name)
+    frame = _pick(names, ("frame",))
+    if frame is not None:
+        meta["frame"] = np.asarray(fields[frame]).astype(np.int64)
+        used.add(frame)
+    rest = {k: np.asarray(v) for k, v in fields.items() if k not in used}
+    if rest:
+        meta.setdefault("fields", {}).update(rest)
+    return PointRecording(points, times, time_ns=time_ns, metadata=meta, **opt)

@@ -1,0 +1,133 @@
+"""LAS and LAZ point clouds through laspy: reading (whole or in chunks) and writing.
+
+Coordinates are the scaled x, y, z; the time is GPS time (seconds, as stored). Intensity
+becomes the reflectivity when it fits a byte (Livox Viewer's LAS export stores the
+reflectivity there), ``return_number - 1`` the return index. Extra-bytes dimensions named
+tag, line and frame (as the writer here stores them) are read back. LAZ needs the lazrs
+backend (``pip install lazrs``).
+"""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from .recording import PointRecording
+
+MAX_POINTS = 1 << 36
+
+
+def _laspy():
+    try:
+        import laspy
+    except ImportError:  # pragma: no cover - laspy is a dependency
+        raise ValueError("reading LAS needs laspy: pip install laspy") from None
+    return laspy
+
+
+def _is_laz(path, header=None):
+    if header is not None:
+        return bool(header.are_points_compressed)
+    return os.fspath(path).lower().endswith(".laz")
+
+
+def _check_laz(laspy, path):
+    if not laspy.LazBackend.detect_available():
+        raise ValueError(f"{path}: LAZ (compressed LAS) needs a LAZ backend: pip install lazrs")
+
+
+def _to_recording(path, pts, header, extra_meta) -> PointRecording:
+    dims = set(pts.point_format.dimension_names)
+    n = len(pts)
+    points = np.empty((n, 3), np.float64)
+    points[:, 0], points[:, 1], points[:, 2] = pts.x, pts.y, pts.z
+    meta = {"format": "laz" if header.are_points_compressed else "las", "las_version": str(header.version),
+            "point_format": int(pts.point_format.id), "scales": header.scales.tolist(),
+            "offsets": header.offsets.tolist(), **extra_meta}
+    if "gps_time" in dims:
+        times = np.asarray(pts.gps_time, dtype=np.float64)
+        meta["time_source"] = "gps_time (s)"
+    else:
+        times = np.zeros(n)
+        meta["time_source"] = None
+    opt = {}
+    inten = np.asarray(pts.intensity)
+    if n and inten.max() > 255:
+        meta["intensity"] = inten        # 16-bit intensity: kept whole, reflectivity left out
+    else:
+        opt["reflectivity"] = inten
+    if "return_number" in dims and "number_of_returns" in dims and n and np.asarray(pts.number_of_returns).max() > 1:
+        opt["return_index"] = np.asarray(pts.return_number).astype(np.int64) - 1
+    for name in ("tag", "line"):
+        if name in dims:
+            opt[name] = np.asarray(pts[name])
+    if "frame" in dims:
+        meta["frame"] = np.asarray(pts["frame"]).astype(np.int64)
+    return PointRecording(points, times, metadata=meta, **opt)
+
+
+def read_las(path, *, max_points=None) -> PointRecording:
+    """Read a LAS/LAZ file (all points, or the first ``max_points``)."""
+    laspy = _laspy()
+    path = os.fspath(path)
+    try:
+        with laspy.open(path) as reader:
+            h = reader.header
+            if h.are_points_compressed:
+                _check_laz(laspy, path)
+            n = int(h.point_count)
+            if n > MAX_POINTS:
+                raise ValueError(f"{path}: absurd LAS point count {n}")
+            take = n if max_points is None else min(n, int(max_points))
+            pts = reader.read_points(take)
+            if len(pts) != take:
+                raise ValueError(f"{path}: LAS header announces {n} points but only {len(pts)} could be read (truncated?)")
+            meta = {"limited_to_max_points": int(max_points)} if max_points is not None and take < n else {}
+            return _to_recording(path, pts, h, meta)
+    except ValueError as e:
+        if str(e).startswith(path):
+            raise
+        raise ValueError(f"{path}: {e}") from None
+    except (laspy.errors.LaspyException, OSError, EOFError) as e:
+        raise ValueError(f"{path}: cannot read LAS/LAZ ({e})") from None
+
+
+def iter_las(path, *, chunk_points: int = 1_000_000):
+    """Yield the file ``chunk_points`` points at a time (laspy's chunk iterator)."""
+    laspy = _laspy()
+    path = os.fspath(path)
+    with laspy.open(path) as reader:
+        if reader.header.are_points_compressed:
+            _check_laz(laspy, path)
+        total = 0
+        for pts in reader.chunk_iterator(int(chunk_points)):
+            total += len(pts)
+            yield _to_recording(path, pts, reader.header, {})
+        if total != reader.header.point_count:
+            raise ValueError(f"{path}: LAS header announces {reader.header.point_count} points, {total} read")
+
+
+def write_las(path, columns: dict, *, scale: float = 1e-4, compress=None):
+    """Write columns (points (N, 3) or x, y, z; times -> gps_time; reflectivity -> intensity;
+    tag, line, frame as extra-bytes dimensions) to ``path`` (LAZ if it ends in .laz)."""
+    laspy = _laspy()
+    path = os.fspath(path)
+    compress = _is_laz(path) if compress is None else compress
+    if compress:
+        _check_laz(laspy, path)
+    pts = np.asarray(columns["points"], dtype=np.float64)
+    header = laspy.LasHeader(point_format=6, version="1.4")
+    header.scales = np.array([scale] * 3)
+    header.offsets = np.floor(pts.min(axis=0)) if len(pts) else np.zeros(3)
+    extras = [(k, np.asarray(columns[k])) for k in ("tag", "line", "frame") if columns.get(k) is not None]
+    for k, v in extras:
+        header.add_extra_dim(laspy.ExtraBytesParams(name=k, type=np.uint8 if k != "frame" else np.int32))
+    las = laspy.LasData(header)
+    las.x, las.y, las.z = pts[:, 0], pts[:, 1], pts[:, 2]
+    if columns.get("times") is not None:
+        las.gps_time = np.asarray(columns["times"], dtype=np.float64)
+    if columns.get("reflectivity") is not None:
+        las.intensity = np.asarray(columns["reflectivity"]).astype(np.uint16)
+    for k, v in extras:
+        las[k] = v
+    las.write(path, do_compress=compress)

@@ -1,0 +1,93 @@
+"""``read(path)``: one entry point for every supported point-cloud file.
+
+The reader is chosen by the file's content first (magic bytes), then by its extension;
+a content that contradicts the extension wins and is noted in ``metadata["detected"]``.
+Options are passed to the chosen reader (see each reader for the ones it takes).
+"""
+from __future__ import annotations
+
+import inspect
+import os
+
+from .recording import PointRecording
+
+_EXT = {".lvx": "lvx", ".lvx2": "lvx2", ".las": "las", ".laz": "las", ".pcd": "pcd", ".ply": "ply",
+        ".bag": "rosbag", ".db3": "rosbag", ".mcap": "rosbag", ".npy": "npy", ".npz": "npz",
+        ".csv": "text", ".txt": "text", ".xyz": "text", ".pts": "text", ".asc": "text"}
+
+
+def _sniff(path) -> str | None:
+    """The format a file's content says it is (None when the content decides nothing)."""
+    if os.path.isdir(path):
+        if os.path.exists(os.path.join(path, "metadata.yaml")):
+            return "rosbag"
+        raise ValueError(f"{path}: a directory, and not a ROS 2 bag (no metadata.yaml)")
+    with open(path, "rb") as f:
+        head = f.read(512)
+    if head.startswith(b"livox_tech"):
+        return "lvx2" if len(head) > 16 and head[16] == 2 else "lvx"
+    if head.startswith(b"LASF"):
+        return "las"
+    if head.startswith(b"\x93NUMPY"):
+        return "npy"
+    if head.startswith(b"PK\x03\x04"):
+        return "npz"
+    if head.startswith(b"#ROSBAG V2.0") or head.startswith(b"\x89MCAP") or head.startswith(b"SQLite format 3\0"):
+        return "rosbag"
+    if head.startswith(b"ply\n") or head.startswith(b"ply\r\n"):
+        return "ply"
+    text = head.lstrip()
+    if text.startswith(b"# .PCD") or text.startswith(b"VERSION") or b"\nFIELDS " in head[:512] and b"\nVERSION" in head:
+        return "pcd"
+    if head.startswith(b"Version,Slot ID,LiDAR Index"):
+        return "livox_csv"
+    return None
+
+
+def detect_format(path) -> str:
+    """The reader ``read`` would use: lvx, lvx2, las, pcd, ply, rosbag, npy, npz, livox_csv or text."""
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        raise FileNotFoundError(f"{path}: no such file")
+    by_content = _sniff(path)
+    if by_content:
+        return by_content
+    ext = os.path.splitext(path)[1].lower()
+    if ext in _EXT and _EXT[ext] != "text":
+        raise ValueError(f"{path}: extension {ext} but the content is not {_EXT[ext].upper()} (bad magic bytes)")
+    if ext in _EXT:
+        return "text"
+    raise ValueError(f"{path}: unknown point-cloud format (extension {ext or 'none'}, content not recognised)")
+
+
+def _readers():
+    from . import las, livox_csv, lvx2, lvx_reader, numpy_formats, pcd, ply, rosbag
+    return {"lvx": lvx_reader.read_lvx, "lvx2": lvx2.read_lvx2, "las": las.read_las, "pcd": pcd.read_pcd,
+            "ply": ply.read_ply, "rosbag": rosbag.read_bag, "npy": numpy_formats.read_npy,
+            "npz": numpy_formats.read_npz, "livox_csv": livox_csv.read_livox_csv, "text": livox_csv.read_text}
+
+
+def read(path, format: str | None = None, **options) -> PointRecording:
+    """Read a point-cloud file into a PointRecording.
+
+    format: force a reader (one of ``detect_format``'s names) instead of detecting it.
+    options: passed to that reader; an option it does not take is refused.
+    """
+    path = os.fspath(path)
+    fmt = format or detect_format(path)
+    readers = _readers()
+    if fmt not in readers:
+        raise ValueError(f"unknown format {fmt!r} (known: {', '.join(readers)})")
+    fn = readers[fmt]
+    params = inspect.signature(fn).parameters
+    bad = [k for k in options if k not in params]
+    if bad:
+        raise TypeError(f"the {fmt} reader takes no option {', '.join(bad)} "
+                        f"(it takes: {', '.join(p for p in params if p != 'path') or 'none'})")
+    rec = fn(path, **options)
+    ext = os.path.splitext(path)[1].lower()
+    rec.metadata.setdefault("source", path)
+    rec.metadata["detected"] = fmt
+    if ext in _EXT and _EXT[ext] not in (fmt, "text") and not (fmt == "livox_csv" and _EXT[ext] == "text"):
+        rec.metadata["extension_mismatch"] = ext
+    return rec

@@ -1,0 +1,282 @@
+"""ROS 1 and ROS 2 bags without a ROS install (through ``rosbags``).
+
+Point-cloud topics: Livox ``livox_ros_driver/CustomMsg`` (and ``livox_ros_driver2``), whose
+points carry ``offset_time`` from ``timebase``, and ``sensor_msgs/PointCloud2`` with fields
+x, y, z and optional intensity, tag, line/ring and a time field (timestamp, offset_time,
+t or time; integer fields are ns, float fields s; values that look like epoch times are
+absolute, others offsets from the message's header stamp). The topic is given or found:
+the only point-cloud topic, else the only CustomMsg one; several candidates are refused.
+
+CustomMsg points are decoded with NumPy straight from the serialized message (packed 19-byte
+records in ROS 1; 20-byte aligned records in ROS 2's CDR) after checking the message's
+structure; a message that does not match the check goes through rosbags' deserializer.
+"""
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from .recording import PointRecording
+
+CUSTOM_POINT_MSG = """uint32 offset_time
+float32 x
+float32 y
+float32 z
+uint8 reflectivity
+uint8 tag
+uint8 line
+"""
+CUSTOM_MSG = """std_msgs/Header header
+uint64 timebase
+uint32 point_num
+uint8 lidar_id
+uint8[3] rsvd
+CustomPoint[] points
+"""
+LIVOX_PACKAGES = ("livox_ros_driver", "livox_ros_driver2")
+POINTCLOUD2 = "sensor_msgs/msg/PointCloud2"
+_PF_TYPES = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}
+POINT_TIME_NAMES = ("timestamp", "offset_time", "t", "time")
+
+_ROS1_POINT = np.dtype([("offset_time", "<u4"), ("x", "<f4"), ("y", "<f4"), ("z", "<f4"),
+                        ("reflectivity", "u1"), ("tag", "u1"), ("line", "u1")])
+_CDR_POINT = np.dtype({"names": list(_ROS1_POINT.names), "formats": [_ROS1_POINT[n] for n in _ROS1_POINT.names],
+                       "offsets": [0, 4, 8, 12, 16, 17, 18], "itemsize": 20})
+
+
+def livox_types() -> dict:
+    """Message types of the Livox driver, for a rosbags typestore."""
+    from rosbags.typesys import get_types_from_msg
+
+    types = {}
+    for pkg in LIVOX_PACKAGES:
+        types.update(get_types_from_msg(CUSTOM_POINT_MSG, f"{pkg}/msg/CustomPoint"))
+        types.update(get_types_from_msg(CUSTOM_MSG, f"{pkg}/msg/CustomMsg"))
+    return types
+
+
+def typestore(ros2: bool):
+    """A rosbags typestore with the standard messages and the Livox ones registered."""
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.LATEST if ros2 else Stores.ROS1_NOETIC)
+    store.register(livox_types())
+    return store
+
+
+def _is_custom(msgtype: str) -> bool:
+    return msgtype.endswith("/msg/CustomMsg") and msgtype.split("/")[0] in LIVOX_PACKAGES
+
+
+def _u32(b, o):
+    return int.from_bytes(b[o:o + 4], "little")
+
+
+def _custom_fast(raw, ros2: bool):
+    """(stamp_ns, timebase, points structured) from a serialized CustomMsg, or None if it does not parse."""
+    b = bytes(raw)
+    try:
+        if ros2:
+            if len(b) < 4 or b[1] != 1:       # little-endian CDR only
+                return None
+            body = b[4:]
+            sec, nsec = int.from_bytes(body[0:4], "little", signed=True), _u32(body, 4)
+            ln = _u32(body, 8)
+            o = 12 + ln
+            o = (o + 7) & ~7
+            timebase = int.from_bytes(body[o:o + 8], "little")
+            o += 8
+            num = _u32(body, o)
+            o += 4 + 1 + 3
+            o = (o + 3) & ~3
+            count = _u32(body, o)
+            o += 4
+            need = 20 * count - 1 if count else 0
+            if count != num or len(body) - o not in (need, need + 1) or o > len(body):
+                return None
+            buf = body[o:] + b"\0" * (20 * count - (len(body) - o))
+            pts = np.frombuffer(buf, dtype=_CDR_POINT, count=count)
+        else:
+            sec, nsec = _u32(b, 4), _u32(b, 8)
+            ln = _u32(b, 12)
+            o = 16 + ln
+            timebase = int.from_bytes(b[o:o + 8], "little")
+            num = _u32(b, o + 8)
+            o += 8 + 4 + 1 + 3
+            count = _u32(b, o)
+            o += 4
+            if count != num or len(b) - o != 19 * count:
+                return None
+            pts = np.frombuffer(b, dtype=_ROS1_POINT, count=count, offset=o)
+    except (IndexError, ValueError):
+        return None
+    return sec * 1_000_000_000 + nsec, timebase, pts
+
+
+def _custom_slow(msg):
+    p = msg.points
+    pts = np.zeros(len(p), _ROS1_POINT)
+    for name in _ROS1_POINT.names:
+        pts[name] = [getattr(q, name) for q in p]
+    st = msg.header.stamp
+    return st.sec * 1_000_000_000 + st.nanosec, int(msg.timebase), pts
+
+
+def _cloud2(msg, time_field, path):
+    """(points (n,3), time_ns (n,), extras dict) of a PointCloud2 message."""
+    n = int(msg.width) * int(msg.height)
+    order = ">" if msg.is_bigendian else "<"
+    names, formats, offsets = [], [], []
+    for f in msg.fields:
+        if f.datatype not in _PF_TYPES:
+            raise ValueError(f"{path}: PointCloud2 field {f.name} has unknown datatype {f.datatype}")
+        names.append(f.name)
+        t = order + _PF_TYPES[f.datatype]
+        formats.append(t if f.count <= 1 else (t, (int(f.count),)))
+        offsets.append(int(f.offset))
+    step = int(msg.point_step)
+    if any(o + np.dtype(fm).itemsize > step for o, fm in zip(offsets, formats)):
+        raise ValueError(f"{path}: PointCloud2 field runs past point_step {step}")
+    dt = np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": step})
+    data = np.asarray(msg.data, dtype=np.uint8)
+    if int(msg.row_step) * int(msg.height) > data.size or int(msg.row_step) < int(msg.width) * step:
+        raise ValueError(f"{path}: PointCloud2 data has {data.size} bytes, row_step x height is "
+                         f"{int(msg.row_step) * int(msg.height)} (width {msg.width}, point_step {step})")
+    rows = data[:int(msg.row_step) * int(msg.height)].reshape(int(msg.height), int(msg.row_step))
+    rec = np.ascontiguousarray(rows[:, :int(msg.width) * step]).reshape(-1).view(dt)
+    low = {nm.lower(): nm for nm in names}
+    for a in "xyz":
+        if a not in low:
+            raise ValueError(f"{path}: PointCloud2 has no {a} field (fields: {', '.join(names)})")
+    pts = np.stack([rec[low[a]].astype(np.float64) for a in "xyz"], axis=1)
+    stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+    tname = time_field if time_field is not None else next((low[t] for t in POINT_TIME_NAMES if t in low), None)
+    if time_field is not None and time_field not in names:
+        raise ValueError(f"{path}: PointCloud2 has no field {time_field!r}")
+    if tname is None:
+        t_ns = np.full(n, stamp, np.int64)
+        src = "header stamp"
+    else:
+        v = rec[tname]
+        if np.issubdtype(v.dtype, np.integer):
+            t = v.astype(np.int64)
+            absolute = n and int(v.max()) > 10 ** 17
+            t_ns = t if absolute else stamp + t
+        else:
+            absolute = n and float(np.max(v)) > 1e8
+            t_ns = np.rint(v.astype(np.float64) * 1e9).astype(np.int64) + (0 if absolute else stamp)
+        src = f"field {tname} ({'absolute' if absolute else 'offset from header stamp'})"
+    extras = {}
+    for key, cands in (("reflectivity", ("reflectivity", "intensity")), ("tag", ("tag",)), ("line", ("line", "ring"))):
+        nm = next((low[c] for c in cands if c in low), None)
+        if nm is not None:
+            extras[key] = np.clip(rec[nm].astype(np.float64).round(), 0, 255).astype(np.uint8)
+    return pts, t_ns, extras, src
+
+
+def _open(path):
+    """An AnyReader on the bag (a ROS 1 bag must end in .bag for rosbags: link it if not)."""
+    from rosbags.highlevel import AnyReader
+
+    p = Path(path)
+    tmp = None
+    ros1 = p.is_file() and p.open("rb").read(13) == b"#ROSBAG V2.0\n"
+    if ros1 and p.suffix != ".bag":
+        tmp = tempfile.TemporaryDirectory()
+        link = Path(tmp.name) / (p.name + ".bag")
+        os.symlink(p.resolve(), link)
+        p = link
+    reader = AnyReader([p], default_typestore=typestore(ros2=not ros1))
+    return reader, tmp
+
+
+def _choose(path, reader, topic):
+    conns = [c for c in reader.connections if _is_custom(c.msgtype) or c.msgtype == POINTCLOUD2]
+    if topic is not None:
+        pick = [c for c in reader.connections if c.topic == topic]
+        if not pick:
+            raise ValueError(f"{path}: no topic {topic!r} (topics: {', '.join(sorted({c.topic for c in reader.connections}))})")
+        if not all(c in conns for c in pick):
+            raise ValueError(f"{path}: topic {topic!r} has type {pick[0].msgtype}, not a point cloud")
+        return pick
+    if not conns:
+        have = ", ".join(f"{c.topic} ({c.msgtype})" for c in reader.connections) or "none"
+        raise ValueError(f"{path}: bag holds no point clouds (CustomMsg or PointCloud2); topics: {have}")
+    topics = sorted({c.topic for c in conns})
+    if len(topics) > 1:
+        livox = sorted({c.topic for c in conns if _is_custom(c.msgtype)})
+        if len(livox) == 1:
+            topics = livox
+        else:
+            raise ValueError(f"{path}: several point-cloud topics ({', '.join(topics)}); pass topic=")
+    return [c for c in conns if c.topic == topics[0]]
+
+
+def iter_bag(path, *, topic=None, time_field=None, max_messages=None):
+    """Yield (topic, msgtype, points, time_ns, extras, time source) one message at a time."""
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        raise FileNotFoundError(path)
+    try:
+        reader, tmp = _open(path)
+        reader.open()
+    except ValueError:
+        raise
+    except Exception as e:  # rosbags raises its own error types for unreadable bags
+        raise ValueError(f"{path}: cannot open the bag ({type(e).__name__}: {e})") from None
+    try:
+        conns = _choose(path, reader, topic)
+        for k, (conn, _, raw) in enumerate(reader.messages(connections=conns)):
+            if max_messages is not None and k >= max_messages:
+                return
+            try:
+                if _is_custom(conn.msgtype):
+                    got = _custom_fast(raw, reader.is2)
+                    if got is None:
+                        got = _custom_slow(reader.deserialize(raw, conn.msgtype))
+                    _, timebase, p = got
+                    pts = np.stack([p[a].astype(np.float64) for a in "xyz"], axis=1)
+                    t_ns = timebase + p["offset_time"].astype(np.int64)
+                    extras = {k2: p[k2].copy() for k2 in ("reflectivity", "tag", "line")}
+                    yield conn.topic, conn.msgtype, pts, t_ns, extras, "timebase + offset_time"
+                else:
+                    msg = reader.deserialize(raw, conn.msgtype)
+                    pts, t_ns, extras, src = _cloud2(msg, time_field, path)
+                    yield conn.topic, conn.msgtype, pts, t_ns, extras, src
+            except ValueError as e:
+                if str(e).startswith(path):
+                    raise
+                raise ValueError(f"{path}: message {k} on {conn.topic}: {e}") from None
+            except Exception as e:  # a message rosbags cannot deserialize
+                raise ValueError(f"{path}: message {k} on {conn.topic} cannot be decoded "
+                                 f"({type(e).__name__}: {e})") from None
+    finally:
+        reader.close()
+        if tmp is not None:
+            tmp.cleanup()
+
+
+def read_bag(path, *, topic=None, time_field=None, max_messages=None) -> PointRecording:
+    """All point-cloud messages of one topic as one PointRecording (message order)."""
+    path = os.fspath(path)
+    parts = list(iter_bag(path, topic=topic, time_field=time_field, max_messages=max_messages))
+    if not parts:
+        raise ValueError(f"{path}: the point-cloud topic has no messages")
+    topic_name, msgtype = parts[0][0], parts[0][1]
+    pts = np.concatenate([p[2] for p in parts])
+    t_ns = np.concatenate([p[3] for p in parts])
+    extras = {}
+    for key in ("reflectivity", "tag", "line"):
+        if all(key in p[4] for p in parts):
+            extras[key] = np.concatenate([p[4][key] for p in parts])
+    origin = int(t_ns.min()) if len(t_ns) else 0
+    meta = {"format": "rosbag", "topic": topic_name, "msgtype": msgtype, "n_messages": len(parts),
+            "message_sizes": np.array([len(p[2]) for p in parts]), "time_origin_ns": origin,
+            "time_source": parts[0][5]}
+    if max_messages is not None:
+        meta["limited_to_max_messages"] = int(max_messages)
+    return PointRecording(pts, (t_ns - origin) * 1e-9, time_ns=t_ns, device={"type": "livox" if
+                          _is_custom(msgtype) else "unknown"}, metadata=meta, **extras)
