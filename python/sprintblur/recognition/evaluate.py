@@ -193,3 +193,64 @@ def evaluate_methods(frames_by_method: Mapping[str, Sequence], model: PointNet2S
                                  None if seconds_per_frame is None else seconds_per_frame.get(name),
                                  dict((metrics or {}).get(name, {})), person)
     return RecognitionResult(out, seeds, num_points, classes, t_classify / max(n_classified, 1))
+
+
+# Stages of the pipeline that each method needs (the pipeline runs SOR and the estimate for
+# every method, so that parameters can be compared; a method's own cost is what it uses).
+_STAGES = {"none": (), "sor": ("sor",), "previous": ("sor", "estimate", "correct"),
+           "proposed": ("sor", "estimate", "correct")}
+_METRIC_COLUMNS = ("mean_error", "chamfer_visible", "depth_error")
+
+
+def recording_frames(recording=None, methods: Sequence[str] = ("none", "sor", "previous", "proposed"),
+                     config=None, with_metrics: bool = True) -> tuple[dict, dict, dict]:
+    """Run a simulated recording (default: `sprintblur.sim.default_recording()`) through the
+    pipeline once per method. Returns (frames_by_method, seconds_per_frame, metrics) where the
+    frames are the runner's points in track axes (x running direction, y left, z up) and the
+    metrics are the simulator's geometric metrics averaged over the frames."""
+    from .. import sim
+    from ..pipeline import process_frames
+
+    rec = recording if recording is not None else sim.default_recording()
+    inputs = [rec.frame_points(k)[0] for k in range(rec.n_frames)]
+    frames, seconds, metrics = {}, {}, {}
+    for method in methods:
+        if method not in _STAGES:
+            raise ValueError(f"unknown method {method!r}; methods are {tuple(_STAGES)}")
+        res = process_frames(inputs, rec.t_ref, method, config)
+        if res.n_frames != rec.n_frames:
+            raise ValueError(f"method {method!r} dropped {rec.n_frames - res.n_frames} sparse frames; "
+                             "the halves would no longer line up")
+        frames[method] = [np.asarray(f, dtype=np.float64) for f in res.frames]
+        seconds[method] = sum(res.timings.get(s, 0.0) for s in _STAGES[method]) / res.n_frames
+        if with_metrics:
+            rows = []
+            for i, (pts, kept) in enumerate(zip(res.frames, res.kept)):
+                k = int(res.params.frame_index[i])
+                truth = rec.frame_truth(k)
+                idx = None if len(pts) == len(truth.truth) else np.asarray(kept)
+                rows.append(sim.frame_metrics(np.asarray(pts, dtype=np.float64), truth, index=idx))
+            summary = sim.summarize(rows)["all"]
+            metrics[method] = {c: summary[c] for c in _METRIC_COLUMNS if c in summary}
+    return frames, seconds, metrics
+
+
+def evaluate_recording(recording=None, methods: Sequence[str] = ("none", "sor", "previous", "proposed"),
+                       model=None, classes=None, repeats: int = 5, seed: int = 0, config=None,
+                       with_metrics: bool = True) -> RecognitionResult:
+    """Tables I-III on a recording (default: the built-in default recording): the pipeline per
+    method, then `evaluate_methods` with the time per frame and the geometric metrics."""
+    frames, seconds, metrics = recording_frames(recording, methods, config, with_metrics)
+    return evaluate_methods(frames, model=model, classes=classes, repeats=repeats, seed=seed, up="z",
+                            seconds_per_frame=seconds, metrics=metrics if with_metrics else None)
+
+
+def evaluate_modelnet(model=None, classes=None, data=None, split: str = "test") -> dict:
+    """Accuracy of a model on a ModelNet split: overall, class mean and per class."""
+    from .data import load_split
+    from .train import evaluate_shapes
+
+    if model is None:
+        model, classes = load_model()
+    shapes = load_split(data, split, tuple(classes if classes is not None else CLASSES))
+    return evaluate_shapes(model, shapes)

@@ -64,7 +64,7 @@ def farthest_point_sample_torch(xyz: torch.Tensor, m: int, start: torch.Tensor |
 
 def ball_query_torch(xyz: torch.Tensor, centers: torch.Tensor, radius: float, k: int) -> torch.Tensor:
     b, n, _ = xyz.shape
-    d = torch.cdist(centers, xyz) ** 2 if False else ((centers.unsqueeze(2) - xyz.unsqueeze(1)) ** 2).sum(-1)
+    d = ((centers.unsqueeze(2) - xyz.unsqueeze(1)) ** 2).sum(-1)
     idx = torch.arange(n).expand(b, centers.shape[1], n).clone()
     idx[d > radius * radius] = n
     idx = idx.sort(-1).values[..., :k]

@@ -1,0 +1,83 @@
+"""`sprintblur evaluate`: recognition as in the paper (Tables I-III), or ModelNet accuracy."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+EPILOG = """examples:
+  sprintblur evaluate                                  # Tables I-III on the default recording
+  sprintblur evaluate --methods none,proposed --repeats 3 --out results/
+  sprintblur evaluate --frames my_frames.npz --up z    # any frames: keys '<method>/<frame number>'
+  sprintblur evaluate --modelnet ../shared/data/modelnet40_5class   # accuracy of the weights
+
+Frames are sampled (or padded) to 1,024 points, centred and scaled into the unit sphere and
+classified; a method's accuracy is the share of frames classified 'person', mean and standard
+deviation over --repeats sampling seeds. Tables are printed and written atomically as
+<out>/recognition_table{1,2,3}.csv and <out>/recognition_tables.md.
+"""
+
+
+def _load_npz_frames(path: str) -> dict:
+    import numpy as np
+
+    try:
+        data = np.load(path, allow_pickle=False)
+    except (OSError, ValueError) as e:
+        raise ValueError(f"cannot read {path!r} as .npz: {e}") from None
+    frames: dict = {}
+    for key in data.files:
+        method, sep, idx = key.rpartition("/")
+        if not sep or not idx.isdigit():
+            raise ValueError(f"{path}: key {key!r} is not '<method>/<frame number>'")
+        frames.setdefault(method, {})[int(idx)] = data[key]
+    return {m: [d[i] for i in sorted(d)] for m, d in frames.items()}
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--weights", default=None, help="weights file (default: the shipped 5-class weights)")
+    p.add_argument("--methods", default="none,sor,previous,proposed",
+                   help="comma-separated pipeline methods for the default recording (default: %(default)s)")
+    p.add_argument("--frames", default=None, help=".npz of frames with keys '<method>/<frame number>' "
+                   "instead of the default recording")
+    p.add_argument("--up", default="z", help="vertical axis of --frames: x, y, z, -x, -y or -z (default: z)")
+    p.add_argument("--repeats", type=int, default=5, help="sampling repeats (default: %(default)s)")
+    p.add_argument("--seed", type=int, default=0, help="first sampling seed (default: %(default)s)")
+    p.add_argument("--no-metrics", action="store_true", help="leave out the geometric metrics columns")
+    p.add_argument("--out", default=None, help="folder for the CSV and Markdown tables (default: none written)")
+    p.add_argument("--modelnet", nargs="?", const="", default=None, metavar="ROOT",
+                   help="instead: accuracy on a ModelNet test split (ROOT, or $SPRINTBLUR_MODELNET)")
+
+
+def run(args) -> int:
+    from ..recognition import evaluate as ev
+    from ..recognition import tables
+
+    model, classes = ev.load_model(args.weights)
+    if args.modelnet is not None:
+        rep = ev.evaluate_modelnet(model, classes, data=args.modelnet or None)
+        print(f"ModelNet test: {rep['n']} shapes, overall {100 * rep['overall']:.2f} %, "
+              f"class mean {100 * rep['class_mean']:.2f} %")
+        for c, a in rep["per_class"].items():
+            print(f"  {c:10s} {100 * a:6.2f} %")
+        return 0
+    if args.frames:
+        frames = _load_npz_frames(args.frames)
+        result = ev.evaluate_methods(frames, model, classes, repeats=args.repeats, seed=args.seed, up=args.up)
+    else:
+        methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+        if not methods:
+            raise ValueError("--methods is empty")
+        result = ev.evaluate_recording(None, methods, model, classes, repeats=args.repeats, seed=args.seed,
+                                       with_metrics=not args.no_metrics)
+    sys.stdout.write(tables.to_text(result))
+    if args.out:
+        for p in tables.write_tables(result, args.out):
+            print(f"wrote {p}")
+    return 0
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("evaluate", help="recognition accuracy as in the paper (Tables I-III)",
+                              description=__doc__, epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(p)
+    p.set_defaults(func=run)
