@@ -287,3 +287,35 @@ def test_lvx2_refusals(tmp_path, mutate, message):
     path.write_bytes(mutate(good))
     with pytest.raises(ValueError, match=message):
         read_lvx2(path)
+
+
+def test_a_long_tele15_file_agrees_with_the_projects_lvx_module(tmp_path):
+    """6 s of Tele-15 packages (1.44 M points) from the project's LVX writer, read by both readers."""
+    from sprintblur.io import lvx as project_lvx
+    from sprintblur.io.read import read
+
+    rng = np.random.default_rng(2)
+    p = 2_500 * 6                       # more packages than one decoding block
+    ts = 5_000_000_000 + np.arange(p, dtype=np.int64) * 400_000
+    pts = rng.integers(-100_000, 100_000, (p * 96, 3)).astype(np.int32)
+    refl, tag = rng.integers(0, 256, p * 96).astype(np.uint8), rng.integers(0, 4, p * 96).astype(np.uint8)
+    path = tmp_path / "long.lvx"
+    project_lvx.write_lvx(path, pts, refl, tag, ts)
+    mine = read(path)
+    assert mine.metadata["detected"] == "lvx"
+    theirs = project_lvx.read_lvx(path)
+    np.testing.assert_array_equal(mine.points, theirs.points)
+    np.testing.assert_array_equal(mine.time_ns, theirs.point_time_ns)
+    np.testing.assert_array_equal(mine.points, pts * 0.001)
+    assert mine.time_ns[96 * 7 + 5] == ts[7] + 5 * 4167
+    frames = mine.frames(0.05)
+    assert len(frames) == 120 and frames[0].source_indices[0] == 0 and len(frames[5]) == 12_000
+
+
+def test_read_dispatches_lvx2(tmp_path):
+    from sprintblur.io.read import read
+
+    path = tmp_path / "x.bin"
+    path.write_bytes(build_lvx2([(7, 2, 5, [(1, 2, 3, 4, 5)])]))
+    r = read(path)
+    assert r.metadata["detected"] == "lvx2" and r.points.tolist() == [[0.01, 0.02, 0.03]]
