@@ -5,7 +5,7 @@ from rosbags.rosbag1 import Writer as Writer1
 from rosbags.rosbag2 import Writer as Writer2
 
 from sprintblur.io import rosbag as rb
-from sprintblur.io.read import read
+from sprintblur.io.read import iter_chunks, read
 
 CUSTOM = "livox_ros_driver/msg/CustomMsg"
 
@@ -87,6 +87,9 @@ def test_custom_msg_bag(tmp_path, ros2):
     np.testing.assert_array_equal(rec.points, np.concatenate([p[2] for p in parts]))
     np.testing.assert_array_equal(rec.reflectivity, np.concatenate([p[3] for p in parts]))
     assert rec.line.tolist() == [i % 6 for n in (7, 30, 1, 12) for i in range(n)]
+    chunks = list(iter_chunks(path, chunk_points=48_000))     # two messages a chunk
+    assert [len(c) for c in chunks] == [37, 13]
+    np.testing.assert_array_equal(np.concatenate([c.time_ns for c in chunks]), rec.time_ns)
     # The NumPy fast path agrees with rosbags' own deserializer on every message.
     reader, tmp = rb._open(path)
     with reader:

@@ -149,3 +149,15 @@ def test_read_dispatch_by_content(tmp_path, rec):
     assert detect_format(tmp_path / "b.npz") == "npz"
     frames = read(tmp_path / "b.npz").frames(0.05)
     assert sum(len(f) for f in frames) == len(rec)
+
+
+def test_iter_chunks_cover_the_file(tmp_path, rec):
+    from sprintblur.io.read import iter_chunks
+
+    for name in ("c.las", "c.pcd"):
+        write_recording(tmp_path / name, rec)
+        parts = list(iter_chunks(tmp_path / name, chunk_points=500))
+        assert [len(p) for p in parts] == [500, 500, 200]
+        whole = read(tmp_path / name)
+        np.testing.assert_array_equal(np.concatenate([p.points for p in parts]), whole.points)
+        np.testing.assert_array_equal(np.concatenate([p.times for p in parts]), whole.times)

@@ -91,3 +91,34 @@ def read(path, format: str | None = None, **options) -> PointRecording:
     if ext in _EXT and _EXT[ext] not in (fmt, "text") and not (fmt == "livox_csv" and _EXT[ext] == "text"):
         rec.metadata["extension_mismatch"] = ext
     return rec
+
+
+def iter_chunks(path, format: str | None = None, *, chunk_points: int = 1_000_000, **options):
+    """Yield the file as consecutive PointRecordings of about ``chunk_points`` points.
+
+    LVX v1.1 (by frames, from a memory map), LAS/LAZ (laspy chunks), Livox CSV (rows) and
+    ROS bags (messages) are read piece by piece; the other formats are read once (binary PCD,
+    PLY and .npy through a memory map) and handed out in slices.
+    """
+    path = os.fspath(path)
+    fmt = format or detect_format(path)
+    if chunk_points < 1:
+        raise ValueError("chunk_points must be >= 1")
+    if fmt == "lvx":
+        from .lvx_reader import iter_lvx
+        # A Tele-15 frame of 50 ms holds about 12,000 points.
+        yield from iter_lvx(path, chunk_frames=max(1, chunk_points // 12_000), **options)
+    elif fmt == "las":
+        from .las import iter_las
+        yield from iter_las(path, chunk_points=chunk_points, **options)
+    elif fmt == "livox_csv":
+        from .livox_csv import iter_livox_csv
+        yield from iter_livox_csv(path, chunk_rows=chunk_points, **options)
+    elif fmt == "rosbag":
+        from .rosbag import iter_bag_recordings
+        # A Livox message of 100 ms holds about 24,000 points.
+        yield from iter_bag_recordings(path, chunk_messages=max(1, chunk_points // 24_000), **options)
+    else:
+        rec = read(path, format=fmt, **options)
+        for a in range(0, max(len(rec), 1), chunk_points):
+            yield rec.subset(slice(a, a + chunk_points))

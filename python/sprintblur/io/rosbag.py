@@ -179,7 +179,10 @@ def _cloud2(msg, time_field, path):
 
 def _open(path):
     """An AnyReader on the bag (a ROS 1 bag must end in .bag for rosbags: link it if not)."""
-    from rosbags.highlevel import AnyReader
+    try:
+        from rosbags.highlevel import AnyReader
+    except ImportError:
+        raise ValueError(f"{path}: reading ROS bags needs rosbags (Python >= 3.10): pip install rosbags") from None
 
     p = Path(path)
     tmp = None
@@ -280,3 +283,29 @@ def read_bag(path, *, topic=None, time_field=None, max_messages=None) -> PointRe
         meta["limited_to_max_messages"] = int(max_messages)
     return PointRecording(pts, (t_ns - origin) * 1e-9, time_ns=t_ns, device={"type": "livox" if
                           _is_custom(msgtype) else "unknown"}, metadata=meta, **extras)
+
+
+def iter_bag_recordings(path, *, topic=None, time_field=None, chunk_messages: int = 10):
+    """Yield PointRecordings of ``chunk_messages`` messages each, one message in memory at a time
+    beyond the chunk. Times count from the first message's earliest point."""
+    if chunk_messages < 1:
+        raise ValueError("chunk_messages must be >= 1")
+    origin, buf = None, []
+
+    def emit(parts):
+        t_ns = np.concatenate([p[3] for p in parts])
+        extras = {k: np.concatenate([p[4][k] for p in parts]) for k in ("reflectivity", "tag", "line")
+                  if all(k in p[4] for p in parts)}
+        return PointRecording(np.concatenate([p[2] for p in parts]), (t_ns - origin) * 1e-9, time_ns=t_ns,
+                              metadata={"format": "rosbag", "topic": parts[0][0], "msgtype": parts[0][1],
+                                        "time_origin_ns": origin, "time_source": parts[0][5]}, **extras)
+
+    for part in iter_bag(path, topic=topic, time_field=time_field):
+        if origin is None:
+            origin = int(part[3].min()) if len(part[3]) else 0
+        buf.append(part)
+        if len(buf) == chunk_messages:
+            yield emit(buf)
+            buf = []
+    if buf:
+        yield emit(buf)
