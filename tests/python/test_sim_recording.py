@@ -242,3 +242,13 @@ def test_region_mask_and_chain_evaluation():
     count, cen, head = runner_tracks(r)
     assert np.array_equal(count, r.runner_counts())
     assert np.all(head[:, 2] > cen[:, 2])
+
+
+def test_frames_agree_with_the_chain_split(rec):
+    """The chain's own 50 ms split of the stream gives exactly the frames the truth uses."""
+    from sprintblur.frames import split_frames
+    frames = split_frames(rec.points_track(), rec.times, 0.05, t0=0.0, n_frames=rec.n_frames)
+    assert len(frames) == rec.n_frames
+    for k, f in enumerate(frames):
+        assert np.array_equal(f.source_indices, np.flatnonzero(rec.frame == k))
+        assert f.t_ref == pytest.approx(rec.t_ref[k])

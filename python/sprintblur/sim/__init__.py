@@ -3,6 +3,20 @@
 ``simulate(...)`` returns a ``Recording`` (points in the sensor frame, per-point time,
 labels, per-point and per-frame ground truth, metadata); ``default_recording()`` is the
 built-in default run (106 frames, 5.3 s from the start, seed 0), cached on disk.
+
+    from sprintblur.sim import default_recording, simulate
+    rec = default_recording()                      # cached under ~/.cache/sprintblur/sim/<key>
+    pts = rec.points_track()                       # track axes: x running, y left, z up
+    runner = rec.labels == rec.LABELS.index("runner")
+    fast = simulate(n_frames=20, t_start=3.0, sprint__v_max=11.0, seed=4)
+    fast.save("out")                               # out/recording.lvx + out/recording.truth.npz
+
+What is simulated: a body mesh of 15 rigid segments posed by sprint kinematics
+(``kinematics.py``); a Tele-15 rosette of six lasers (``scan_pattern.py``); every beam
+cast at its own firing time against the body posed at that time (``raycast.py``), plus
+the ground and lane-side scenery (``scene.py``); beam divergence, mixed returns,
+drop-outs, stray returns and noise (``sensor.py``). Ground truth for a runner point is
+the body-surface point its beam hit, carried to the middle of its 50 ms frame.
 """
 from .config import SIM_VERSION, SimConfig
 from .kinematics import SprintParams

@@ -32,7 +32,7 @@ TIMESTAMP_BASE_NS = 12_500_000_000
 FRAME_NS = int(round(FRAME_DURATION_S * 1e9))
 
 
-@dataclass
+@dataclass(repr=False)
 class Recording:
     """Returns of a simulated run, in the sensor's frame, with ground truth.
 
@@ -67,6 +67,13 @@ class Recording:
     metadata: dict = field(default_factory=dict)   # config, mounting pose, labels, axes, timing
 
     LABELS = LABELS
+
+    def __repr__(self) -> str:
+        c = self.runner_counts()
+        h = max(self.n_frames // 2, 1)
+        return (f"Recording({self.n_frames} frames, {len(self.points)} returns, runner points per frame "
+                f"{c[:h].mean():.0f} / {c[h:].mean() if self.n_frames > 1 else float('nan'):.0f} (first / second half), "
+                f"seed {self.config.seed}, key {self.config.key()})")
 
     # ---- basic views -----------------------------------------------------------------
     @property
