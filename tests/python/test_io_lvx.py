@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from sprintblur.io.lvx_reader import index_lvx, iter_lvx, read_lvx
-from sprintblur.io.lvx2 import read_lvx2
+from sprintblur.io.lvx2 import iter_lvx2, read_lvx2
 
 MAGIC = 0xAC0EA767
 REC = {  # data type -> (struct format of one record, records a package)
@@ -269,6 +269,12 @@ def test_lvx2_types_to_mm_cm_and_ns(tmp_path):
     uni.write_bytes(build_lvx2([(7, 1, 10 + 480_000 * i, r1) for i in range(5)]))
     u = read_lvx2(uni, point_interval_ns=1000)
     assert len(u) == 480 and u.time_ns[95] == 10 + 95_000 and u.time_ns[96] == 480_010
+    parts = list(iter_lvx2(path, chunk_frames=1))
+    assert [len(p) for p in parts] == [192, 40]
+    np.testing.assert_array_equal(np.concatenate([p.time_ns for p in parts]), rec.time_ns)
+    w = read_lvx2(path, time_window=(0.0005, 0.001))
+    np.testing.assert_array_equal(w.points, rec.points[(rec.times >= 0.0005) & (rec.times < 0.001)])
+    assert len(read_lvx2(path, max_points=100)) == 100
 
 
 @pytest.mark.parametrize("mutate, message", [
@@ -319,3 +325,20 @@ def test_read_dispatches_lvx2(tmp_path):
     path.write_bytes(build_lvx2([(7, 2, 5, [(1, 2, 3, 4, 5)])]))
     r = read(path)
     assert r.metadata["detected"] == "lvx2" and r.points.tolist() == [[0.01, 0.02, 0.03]]
+
+
+def test_v0_refusals(tmp_path):
+    recs = [(1.0, 2.0, 3.0, 4)] * 100
+    good = build_lvx([[(0, 0, 0, _u64(1), recs), (0, 0, 0, _u64(2), recs)]], v0=True)
+    frame_at = 24 + 1 + 58
+    assert good[frame_at:frame_at + 8] == struct.pack("<Q", frame_at)
+    path = tmp_path / "v0.lvx"
+    path.write_bytes(good[:frame_at + 24] + struct.pack("<Q", 5) + good[frame_at + 32:])
+    with pytest.raises(ValueError, match="announces 5 packages but holds 2"):
+        read_lvx(path)
+    path.write_bytes(good[:frame_at + 20])
+    with pytest.raises(ValueError, match="truncated frame header"):
+        read_lvx(path)
+    path.write_bytes(good[:24] + bytes([3]) + good[25:])   # three devices announced, bytes for one
+    with pytest.raises(ValueError, match="current_offset|device"):
+        read_lvx(path)

@@ -58,11 +58,11 @@ def _cloud2(store, k, n, rng, time_field="timestamp", time_dtype=(8, "f8")):
     return msg, stamp + off_ns, rec
 
 
-def _write(path, ros2, topics):
+def _write(path, ros2, topics, storage=None):
     """topics: {topic: (msgtype, [msgs])}"""
     store = _store(ros2)
     if ros2:
-        w = Writer2(path, version=9)
+        w = Writer2(path, version=9, **({"storage_plugin": storage} if storage else {}))
     else:
         w = Writer1(path)
     with w:
@@ -155,3 +155,21 @@ def test_bag_refusals(tmp_path):
     _write(ros2, True, {"/s": ("std_msgs/msg/String", [_store(True).types["std_msgs/msg/String"](data="x")])})
     with pytest.raises(ValueError, match="no point clouds"):
         read(ros2)
+
+
+def test_ros2_mcap_storage_and_storage_file_path(tmp_path):
+    from rosbags.rosbag2 import StoragePlugin
+
+    rng = np.random.default_rng(9)
+    store = _store(True)
+    parts = [_custom(store, k, 5, rng) for k in range(2)]
+    path = tmp_path / "m2"
+    _write(path, True, {"/livox/lidar": (CUSTOM, [p[0] for p in parts])}, storage=StoragePlugin.MCAP)
+    rec = read(path)
+    np.testing.assert_array_equal(rec.time_ns, np.concatenate([p[1] for p in parts]))
+    storage_file = next(path.glob("*.mcap"))
+    np.testing.assert_array_equal(read(storage_file).points, rec.points)
+    lone = tmp_path / "lone.mcap"
+    lone.write_bytes(storage_file.read_bytes())
+    with pytest.raises(ValueError, match="metadata.yaml"):
+        read(lone)

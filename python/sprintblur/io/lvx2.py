@@ -157,62 +157,72 @@ def _index(f, allow_truncated):
                 first=np.array(first, np.int64), offset=off, hdr=hdr, truncated=truncated)
 
 
+_SIZES = np.array([0, POINT_DTYPES[1][0].itemsize, POINT_DTYPES[2][0].itemsize])
+
+
+def _decode(f, ix, sel, origin, point_interval_ns) -> PointRecording:
+    """Decode the packages ``sel`` (indices in file order) into one recording."""
+    path = f.path
+    hdr, off = ix["hdr"], ix["offset"]
+    ns = hdr["timestamp"].astype(np.int64)
+    counts = (hdr["length"][sel] // _SIZES[hdr["data_type"][sel]]).astype(np.int64)
+    starts = np.concatenate([[0], np.cumsum(counts)])
+    n = int(starts[-1])
+    points = np.empty((n, 3), np.float64)
+    time_ns = np.empty(n, np.int64)
+    refl = np.empty(n, np.uint8)
+    tag = np.empty(n, np.uint8)
+    by_id = {d["lidar_id"]: d["type_code"] for d in ix["devices"]}
+    h = PACKAGE_HEADER_DTYPE.itemsize
+    # Packages of one data type and length decode together, in blocks.
+    keys = hdr["data_type"][sel].astype(np.int64) * (1 << 33) + hdr["length"][sel].astype(np.int64)
+    for key in np.unique(keys):
+        group = np.flatnonzero(keys == key)
+        d, length = int(key >> 33), int(key & ((1 << 33) - 1))
+        dt, scale = POINT_DTYPES[d]
+        m = length // dt.itemsize
+        for b in range(0, len(group), DECODE_BLOCK):
+            g = group[b:b + DECODE_BLOCK]
+            pk = sel[g]
+            recs = np.ascontiguousarray(f.buf[off[pk][:, None] + h + np.arange(length)]).view(dt).reshape(len(g), m)
+            dst = (starts[g][:, None] + np.arange(m)).reshape(-1)
+            points[dst] = np.stack([recs[a].astype(np.float64) * scale for a in "xyz"], axis=-1).reshape(-1, 3)
+            refl[dst] = recs["reflectivity"].reshape(-1)
+            tag[dst] = recs["tag"].reshape(-1)
+            if point_interval_ns is not None:
+                step = np.full(len(g), int(point_interval_ns), np.int64)
+            else:
+                types = [by_id[int(i)] for i in hdr["lidar_id"][pk]]
+                missing = [t for t in set(types) if t not in POINT_INTERVAL_NS]
+                if missing:
+                    raise _err(path, f"no known point interval for device type {missing[0]}; pass point_interval_ns")
+                step = np.array([POINT_INTERVAL_NS[t] for t in types], np.int64)
+            time_ns[dst] = (ns[pk][:, None] + np.arange(m) * step[:, None]).reshape(-1)
+    devices = ix["devices"]
+    return PointRecording(points, (time_ns - origin) * 1e-9, time_ns=time_ns, reflectivity=refl, tag=tag,
+                          device=dict(devices[0]) if len(devices) == 1 else {"type": "multiple", "devices": devices},
+                          metadata={"format": "lvx2", "version": ".".join(map(str, ix["version"])),
+                                    "frame_duration_ms": ix["frame_ms"], "time_origin_ns": origin,
+                                    "time_source": "package timestamp + index x point interval of the device",
+                                    "devices": devices, "n_packages": int(len(sel)), "truncated": ix["truncated"]})
+
+
 def read_lvx2(path, *, point_interval_ns=None, time_window=None, max_points=None,
               allow_truncated=False) -> PointRecording:
     """Read an LVX2 file; options as ``lvx_reader.read_lvx``."""
     with _File(path) as f:
         ix = _index(f, allow_truncated)
-        hdr, off = ix["hdr"], ix["offset"]
+        hdr = ix["hdr"]
         ns = hdr["timestamp"].astype(np.int64)
         origin = int(ns.min()) if len(ns) else 0
-        sel = np.arange(len(off))
+        sel = np.arange(len(ix["offset"]))
         if time_window is not None:
             rel = (ns - origin) * 1e-9
             sel = sel[(rel <= time_window[1]) & (rel >= time_window[0] - 0.01)]
-        sizes = np.array([0, POINT_DTYPES[1][0].itemsize, POINT_DTYPES[2][0].itemsize])
-        counts = (hdr["length"][sel] // sizes[hdr["data_type"][sel]]).astype(np.int64)
         if max_points is not None:
+            counts = (hdr["length"][sel] // _SIZES[hdr["data_type"][sel]]).astype(np.int64)
             sel = sel[:np.searchsorted(np.cumsum(counts), int(max_points)) + 1]
-            counts = counts[:len(sel)]
-        starts = np.concatenate([[0], np.cumsum(counts)])
-        n = int(starts[-1])
-        points = np.empty((n, 3), np.float64)
-        time_ns = np.empty(n, np.int64)
-        refl = np.empty(n, np.uint8)
-        tag = np.empty(n, np.uint8)
-        by_id = {d["lidar_id"]: d["type_code"] for d in ix["devices"]}
-        h = PACKAGE_HEADER_DTYPE.itemsize
-        keys = hdr["data_type"][sel].astype(np.int64) * (1 << 33) + hdr["length"][sel].astype(np.int64)
-        for key in np.unique(keys):
-            group = np.flatnonzero(keys == key)
-            d, length = int(key >> 33), int(key & ((1 << 33) - 1))
-            dt, scale = POINT_DTYPES[d]
-            m = length // dt.itemsize
-            for b in range(0, len(group), DECODE_BLOCK):
-                g = group[b:b + DECODE_BLOCK]
-                pk = sel[g]
-                recs = np.ascontiguousarray(f.buf[off[pk][:, None] + h + np.arange(length)]).view(dt).reshape(len(g), m)
-                dst = (starts[g][:, None] + np.arange(m)).reshape(-1)
-                points[dst] = np.stack([recs[a].astype(np.float64) * scale for a in "xyz"], axis=-1).reshape(-1, 3)
-                refl[dst] = recs["reflectivity"].reshape(-1)
-                tag[dst] = recs["tag"].reshape(-1)
-                if point_interval_ns is not None:
-                    step = np.full(len(g), int(point_interval_ns), np.int64)
-                else:
-                    types = [by_id[int(i)] for i in hdr["lidar_id"][pk]]
-                    missing = [t for t in set(types) if t not in POINT_INTERVAL_NS]
-                    if missing:
-                        raise _err(path, f"no known point interval for device type {missing[0]}; pass point_interval_ns")
-                    step = np.array([POINT_INTERVAL_NS[t] for t in types], np.int64)
-                time_ns[dst] = (ns[pk][:, None] + np.arange(m) * step[:, None]).reshape(-1)
-    rec = PointRecording(points, (time_ns - origin) * 1e-9, time_ns=time_ns, reflectivity=refl, tag=tag,
-                         device=dict(ix["devices"][0]) if len(ix["devices"]) == 1 else
-                         {"type": "multiple", "devices": ix["devices"]},
-                         metadata={"format": "lvx2", "version": ".".join(map(str, ix["version"])),
-                                   "frame_duration_ms": ix["frame_ms"], "time_origin_ns": origin,
-                                   "time_source": "package timestamp + index x point interval of the device",
-                                   "devices": ix["devices"], "n_packages": int(len(sel)),
-                                   "truncated": ix["truncated"]})
+        rec = _decode(f, ix, sel, origin, point_interval_ns)
     if time_window is not None:
         rec = rec.subset((rec.times >= time_window[0]) & (rec.times < time_window[1]))
         rec.metadata["time_window"] = tuple(map(float, time_window))
@@ -220,3 +230,17 @@ def read_lvx2(path, *, point_interval_ns=None, time_window=None, max_points=None
         rec = rec.subset(slice(0, int(max_points)))
         rec.metadata["limited_to_max_points"] = int(max_points)
     return rec
+
+
+def iter_lvx2(path, *, chunk_frames: int = 20, point_interval_ns=None, allow_truncated=False):
+    """Yield the recording ``chunk_frames`` LVX2 frames at a time (times share one origin)."""
+    if chunk_frames < 1:
+        raise ValueError("chunk_frames must be >= 1")
+    with _File(path) as f:
+        ix = _index(f, allow_truncated)
+        ns = ix["hdr"]["timestamp"].astype(np.int64)
+        origin = int(ns.min()) if len(ns) else 0
+        first = ix["first"]
+        for a in range(0, len(first) - 1, chunk_frames):
+            b = min(a + chunk_frames, len(first) - 1)
+            yield _decode(f, ix, np.arange(first[a], first[b]), origin, point_interval_ns)

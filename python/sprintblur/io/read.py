@@ -96,7 +96,7 @@ def read(path, format: str | None = None, **options) -> PointRecording:
 def iter_chunks(path, format: str | None = None, *, chunk_points: int = 1_000_000, **options):
     """Yield the file as consecutive PointRecordings of about ``chunk_points`` points.
 
-    LVX v1.1 (by frames, from a memory map), LAS/LAZ (laspy chunks), Livox CSV (rows) and
+    LVX v1.1 and LVX2 (by frames, from a memory map), LAS/LAZ (laspy chunks), Livox CSV (rows) and
     ROS bags (messages) are read piece by piece; the other formats are read once (binary PCD,
     PLY and .npy through a memory map) and handed out in slices.
     """
@@ -108,6 +108,9 @@ def iter_chunks(path, format: str | None = None, *, chunk_points: int = 1_000_00
         from .lvx_reader import iter_lvx
         # A Tele-15 frame of 50 ms holds about 12,000 points.
         yield from iter_lvx(path, chunk_frames=max(1, chunk_points // 12_000), **options)
+    elif fmt == "lvx2":
+        from .lvx2 import iter_lvx2
+        yield from iter_lvx2(path, chunk_frames=max(1, chunk_points // 10_000), **options)
     elif fmt == "las":
         from .las import iter_las
         yield from iter_las(path, chunk_points=chunk_points, **options)

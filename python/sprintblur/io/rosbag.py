@@ -186,7 +186,15 @@ def _open(path):
 
     p = Path(path)
     tmp = None
-    ros1 = p.is_file() and p.open("rb").read(13) == b"#ROSBAG V2.0\n"
+    with open(p, "rb") if p.is_file() else open(os.devnull, "rb") as f:
+        head = f.read(16)
+    ros1 = head.startswith(b"#ROSBAG V2.0\n")
+    if p.is_file() and not ros1:
+        # A ROS 2 storage file (.db3, .mcap): rosbags reads the bag directory with its metadata.yaml.
+        if not (p.parent / "metadata.yaml").exists():
+            raise ValueError(f"{path}: a ROS 2 bag file without the bag's metadata.yaml beside it; "
+                             f"pass the bag directory")
+        p = p.parent
     if ros1 and p.suffix != ".bag":
         tmp = tempfile.TemporaryDirectory()
         link = Path(tmp.name) / (p.name + ".bag")
