@@ -75,8 +75,8 @@ class PointRecording:
         return self.subset(np.argsort(self.times, kind="stable"))
 
     def valid(self) -> np.ndarray:
-        """Mask of real returns: Livox writes (0, 0, 0) where a beam got no echo."""
-        return np.any(self.points != 0.0, axis=1)
+        """Mask of real returns: finite, and not (0, 0, 0), which Livox writes where a beam got no echo."""
+        return np.isfinite(self.points).all(axis=1) & np.any(self.points != 0.0, axis=1)
 
     def frames(self, frame_duration: float = 0.05, **kwargs):
         """Cut into fixed-duration frames with ``sprintblur.frames.split_frames``.
@@ -167,8 +167,10 @@ def recording_from_fields(fields: dict, *, source: str, fmt: str, time_field=Non
         if name is None:
             continue
         v = np.asarray(fields[name])
-        if v.size and (np.nanmin(v) < 0 or np.nanmax(v) > 255):
-            meta[f"{key}_clipped_from"] = name     # wider than a byte: kept whole in metadata
+        lossy = v.size and (np.nanmin(v) < 0 or np.nanmax(v) > 255 or
+                            (np.issubdtype(v.dtype, np.floating) and not (v == np.round(v)).all()))
+        if lossy:   # not a byte (e.g. a 16-bit or normalised intensity): also kept whole in metadata
+            meta[f"{key}_rounded_from"] = name
             meta.setdefault("fields", {})[name] = v
         opt[key] = np.clip(np.nan_to_num(np.rint(v) if np.issubdtype(v.dtype, np.floating) else v), 0, 255)
         used.add(name)
