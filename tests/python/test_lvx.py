@@ -187,3 +187,39 @@ def test_reader_refuses_package_overrunning_frame(tmp_path):
     bad = _corrupt(tmp_path, mutate)
     with pytest.raises(ValueError, match="run past the frame end|truncated package"):
         read_lvx(bad)
+
+
+def _hand_built(tmp_path, packages, device_type=1):
+    """An LVX v1.1 file assembled with struct from (data_type, ts_type, ts_bytes, point bytes)."""
+    head = struct.pack("<16s4BI", b"livox_tech", 1, 1, 0, 0, 0xAC0EA767) + struct.pack("<IB", 50, 1)
+    head += struct.pack("<16s16sBBB6f", b"SN", b"", 0, device_type, 0, 0, 0, 0, 0, 0, 0)
+    body = b"".join(struct.pack("<BBBBBIBB", 0, 5, 1, 1, 0, 0, tst, dt) + tsb + pts for dt, tst, tsb, pts in packages)
+    start = len(head)
+    data = head + struct.pack("<QQQ", start, start + 24 + len(body), 0) + body
+    path = tmp_path / "hand.lvx"
+    path.write_bytes(data)
+    return path
+
+
+def test_reader_other_data_types_and_timestamps(tmp_path):
+    ts = struct.pack("<Q", 5_000_000)
+    type0 = b"".join(struct.pack("<iiiB", 1000 + i, -2000, 300, 7) for i in range(100))
+    # Spherical: depth 10 m, zenith 90 deg, azimuth 0 -> (10, 0, 0).
+    type1 = b"".join(struct.pack("<IHHB", 10_000, 9000, 0, 9) for _ in range(100))
+    imu = struct.pack("<6f", 0.1, 0.2, 0.3, 0.0, 0.0, 1.0)
+    # PPS + GPS: UTC 2021-03-04 05:00 plus 1,500 us into the hour.
+    utc = bytes([21, 3, 4, 5]) + struct.pack("<I", 1500)
+    path = _hand_built(tmp_path, [(0, 0, ts, type0), (1, 3, utc, type1), (6, 0, ts, imu)])
+    lf = read_lvx(path)
+    assert len(lf.points) == 200 and lf.imu is not None and len(lf.imu) == 1
+    assert np.allclose(lf.points[0], [1.0, -2.0, 0.3]) and np.allclose(lf.points[99], [1.099, -2.0, 0.3])
+    assert np.allclose(lf.points[100:], [10.0, 0.0, 0.0], atol=1e-9)
+    # Mid-40 (device type 1): 10,000 ns between points.
+    assert lf.point_time_ns[1] - lf.point_time_ns[0] == 10_000
+    import datetime as dt
+    epoch = int(dt.datetime(2021, 3, 4, 5, tzinfo=dt.timezone.utc).timestamp()) * 10 ** 9 + 1_500_000
+    assert lf.point_time_ns[100] == epoch
+    assert lf.imu["gyro_z"][0] == pytest.approx(0.3)
+    bad = _hand_built(tmp_path, [(0, 7, ts, type0)])
+    with pytest.raises(ValueError, match="timestamp type"):
+        read_lvx(bad)

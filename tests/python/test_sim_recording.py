@@ -252,3 +252,13 @@ def test_frames_agree_with_the_chain_split(rec):
     for k, f in enumerate(frames):
         assert np.array_equal(f.source_indices, np.flatnonzero(rec.frame == k))
         assert f.t_ref == pytest.approx(rec.t_ref[k])
+
+
+def test_curved_path_run():
+    r = simulate(n_frames=2, t_start=2.0, seed=0, sprint__curve_radius=60.0, scene__background=False)
+    p = r.points_track()[r.labels == RUNNER]
+    # After ~10 m on a 60 m radius the runner is most of a metre to the left of the lane
+    # (on tighter curves or later the runner leaves the 14.5 deg field of view).
+    assert len(p) > 200       # fewer than straight ahead: the rosette is densest on its axis
+    assert 0.5 < p[:, 1].mean() < 1.3
+    assert np.all(np.abs(p[:, 1] - r.pelvis[r.frame[r.labels == RUNNER], 1]) < 1.0)

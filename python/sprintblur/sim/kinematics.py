@@ -28,7 +28,6 @@ import numpy as np
 
 from .body import SEGMENT_INDEX, SEGMENTS, BodyModel
 
-G = 9.81
 
 
 @dataclass(frozen=True)
@@ -224,7 +223,7 @@ class SprintKinematics:
         hip = np.arctan2(dx, -dz) + beta
         return hip, knee
 
-    def _leg_angles(self, psi, t, n, duty, leg_offset):
+    def _leg_angles(self, psi, t, n, duty):
         """Hip flexion (world, rad), knee flexion (rad), foot pitch (world, rad) of one leg."""
         p = self.p
         speed = self.velocity(t) / p.v_max
@@ -304,8 +303,8 @@ class SprintKinematics:
         m = len(t)
         S = body.n_segments
         n, duty, psi_l, psi_r = self._phases(t)
-        hip_l, knee_l, foot_l = self._leg_angles(psi_l, t, n, duty, 0.0)
-        hip_r, knee_r, foot_r = self._leg_angles(psi_r, t, n, duty, 1.0)
+        hip_l, knee_l, foot_l = self._leg_angles(psi_l, t, n, duty)
+        hip_r, knee_r, foot_r = self._leg_angles(psi_r, t, n, duty)
         speed = self.velocity(t) / p.v_max
         lean = np.radians(self.lean(t))
         # Normalised leg swing (-1 back, +1 forward) drives arms and trunk rotation.
