@@ -40,7 +40,7 @@ POINT_DTYPES = {
 DEVICE_TYPES = {9: "mid-360", 10: "hap"}
 POINT_INTERVAL_NS = {9: 5_000, 10: 2_212}
 MAX_PACKAGE_POINTS = 100_000   # a UDP packet holds well under 1,500 bytes of points
-DECODE_BLOCK = 16384
+DECODE_BLOCK = 4096
 
 
 def _u32(buf, pos):
@@ -57,7 +57,7 @@ def _frame_packages(f, start, end, allow_truncated):
         if length and (end - start) % s == 0:
             off = start + s * np.arange((end - start) // s, dtype=np.int64)
             same_type = (f.buf[start + _DT_OFF:end:s] == f.buf[start + _DT_OFF]).all()
-            lens = np.ascontiguousarray(f.buf[off[:, None] + _LEN_OFF + np.arange(4)]).view("<u4").reshape(-1)
+            lens = np.ascontiguousarray(f.rows(off + _LEN_OFF, 4)).view("<u4").reshape(-1)
             if same_type and (lens == length).all():
                 return off, False
     offsets, pos = [], start
@@ -132,8 +132,7 @@ def _index(f, allow_truncated):
         pos = nxt
     off = np.concatenate(offsets) if offsets else np.zeros(0, np.int64)
     h = PACKAGE_HEADER_DTYPE.itemsize
-    hdr = np.ascontiguousarray(f.buf[off[:, None] + np.arange(h)]).view(PACKAGE_HEADER_DTYPE).reshape(-1) \
-        if len(off) else np.zeros(0, PACKAGE_HEADER_DTYPE)
+    hdr = np.ascontiguousarray(f.rows(off, h)).view(PACKAGE_HEADER_DTYPE).reshape(-1)
     for name, test, what in (("data_type", lambda v: ~np.isin(v, list(POINT_DTYPES)), "unknown point data type"),):
         bad = test(hdr[name])
         if bad.any():
@@ -184,7 +183,7 @@ def _decode(f, ix, sel, origin, point_interval_ns) -> PointRecording:
         for b in range(0, len(group), DECODE_BLOCK):
             g = group[b:b + DECODE_BLOCK]
             pk = sel[g]
-            recs = np.ascontiguousarray(f.buf[off[pk][:, None] + h + np.arange(length)]).view(dt).reshape(len(g), m)
+            recs = np.ascontiguousarray(f.rows(off[pk] + h, length)).view(dt).reshape(len(g), m)
             dst = (starts[g][:, None] + np.arange(m)).reshape(-1)
             points[dst] = np.stack([recs[a].astype(np.float64) * scale for a in "xyz"], axis=-1).reshape(-1, 3)
             refl[dst] = recs["reflectivity"].reshape(-1)

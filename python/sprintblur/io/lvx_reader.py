@@ -31,7 +31,7 @@ DEVICE_INFO = {1: struct.Struct("<16s16sBBB6f"),  # 59 bytes
                0: struct.Struct("<16s16sBB6f")}   # 58 bytes, no extrinsic_enable
 FRAME_HEADER = {1: struct.Struct("<QQQ"), 0: struct.Struct("<QQQQ")}  # v0 adds a package count
 MAX_DEVICES = 64          # a hub serves at most 32 lidars; more is a corrupt count
-DECODE_BLOCK = 16384      # packages decoded at once (bounds temporary memory)
+DECODE_BLOCK = 4096       # packages decoded at once (bounds temporary memory to tens of MB)
 
 
 def _cstr(b: bytes) -> str:
@@ -62,6 +62,18 @@ class LvxIndex:
 
 class _File:
     """A read-only memory map (an empty file gets an empty buffer)."""
+
+    def rows(self, offsets, width: int) -> np.ndarray:
+        """Copy ``width`` bytes at each of ``offsets`` into a (len(offsets), width) array.
+
+        A sliding-window view of the map picks the rows, so no index array of every byte is built.
+        """
+        offsets = np.asarray(offsets, dtype=np.int64)
+        if len(offsets) == 0 or width == 0:
+            return np.zeros((len(offsets), width), np.uint8)
+        if offsets.min() < 0 or offsets.max() + width > self.size:
+            raise ValueError(f"{self.path}: read past the end of the file")
+        return np.lib.stride_tricks.sliding_window_view(self.buf, width)[offsets]
 
     def __init__(self, path):
         self.path = os.fspath(path)
@@ -210,7 +222,7 @@ def _index(f, allow_truncated=False) -> LvxIndex:
         pos = nxt
     package_offset = np.concatenate(offsets) if offsets else np.zeros(0, np.int64)
     hsize = lp.PACKAGE_HEADER_DTYPE.itemsize
-    raw = f.buf[package_offset[:, None] + np.arange(hsize)] if len(package_offset) else np.zeros((0, hsize), np.uint8)
+    raw = f.rows(package_offset, hsize)
     hdr = np.ascontiguousarray(raw).view(lp.PACKAGE_HEADER_DTYPE).reshape(-1)
     known = np.array([d["device_index"] for d in devices], dtype=np.int64)
     bad = ~np.isin(hdr["device_index"], known)
@@ -272,7 +284,7 @@ def _decode(f, index: LvxIndex, packages, origin_ns, point_interval_ns, imu=True
         for b in range(0, len(sel_all), DECODE_BLOCK):
             sel = sel_all[b:b + DECODE_BLOCK]
             pk = packages[sel]
-            raw = f.buf[index.package_offset[pk][:, None] + hsize + np.arange(r * dt.itemsize)]
+            raw = f.rows(index.package_offset[pk] + hsize, r * dt.itemsize)
             recs = np.ascontiguousarray(raw).view(dt).reshape(len(sel), r)
             if d == lp.IMU_DATA_TYPE:
                 if imu:
