@@ -1,17 +1,32 @@
-"""``sprintblur info``: versions, the compiled core and the default chain parameters."""
+"""``sprintblur info``: versions and defaults, or what a recording holds."""
 from __future__ import annotations
 
+import argparse
 import json
 
 
 def register(sub) -> None:
-    p = sub.add_parser("info", help="show versions and the default chain parameters",
-                       description="Prints the package version, the compiled core and the defaults.",
-                       epilog="example:\n  sprintblur info")
+    p = sub.add_parser("info", help="show versions and defaults, or describe a recording",
+                       description="Without a file: the package version, the compiled core and the default "
+                                   "chain parameters. With a file: its format, points, duration and device.",
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
+                       epilog="examples:\n  sprintblur info\n  sprintblur info sprint.lvx")
+    p.add_argument("input", nargs="?", help="a recording to describe")
+    p.add_argument("--input-format", metavar="NAME", help="force a reader instead of detecting it")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
+    if args.input:
+        from ..io.read import read
+
+        rec = read(args.input, format=args.input_format)
+        print(f"{args.input}: {rec.metadata.get('detected', '?')}, {len(rec)} points, {rec.duration:.3f} s")
+        cols = [c for c in ("time_ns", "reflectivity", "tag", "line", "return_index") if getattr(rec, c) is not None]
+        print(f"fields: points, times{''.join(', ' + c for c in cols)}")
+        if rec.device:
+            print("device: " + json.dumps(rec.device, default=str))
+        return 0
     import numpy
 
     from .. import __version__, _core

@@ -1,0 +1,50 @@
+"""``sprintblur correct``: a recording in, corrected frames and their parameters out."""
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from ..config import METHODS
+from ._common import add_input_options, load_and_run
+
+OUTPUT_FORMATS = ("pcd", "ply", "las", "csv", "npz")
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "correct", help="remove the motion blur from a recording and write the corrected frames",
+        description="Reads a recording, finds the runner, cuts 50 ms frames, removes statistical outliers "
+                    "and applies the correction; writes one file a frame (or one file) plus the per-frame "
+                    "parameters as CSV and JSON. The input is never modified.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="examples:\n"
+               "  sprintblur correct sprint.lvx -o corrected/\n"
+               "  sprintblur correct sprint.lvx -o corrected.npz --one-file --method previous\n"
+               "  sprintblur correct runner.csv --track-axes --no-extract -o out/ --format ply")
+    add_input_options(p)
+    p.add_argument("-o", "--output", required=True, help="output folder (or file with --one-file)")
+    p.add_argument("--method", choices=METHODS, default="proposed", help="what to apply (default proposed)")
+    p.add_argument("--format", choices=OUTPUT_FORMATS, default=None,
+                   help="output format (default: from the output's extension, else pcd)")
+    p.add_argument("--one-file", action="store_true", help="write all frames into one file with a frame field")
+    p.add_argument("--overwrite", action="store_true", help="replace existing outputs")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..io.writers import write_frames
+
+    rec, job = load_and_run(args, [args.method])
+    result = job.results[args.method]
+    fmt = args.format or (None if args.one_file else "pcd")
+    written = write_frames(args.output, result.frames, format=fmt, one_file=args.one_file,
+                           parameters=result.params.as_table(), overwrite=args.overwrite, protect=[args.input])
+    for note in job.notes:
+        print(note)
+    p = result.params
+    print(f"{args.method}: {result.n_frames} frames, {int(p.n_raw.sum())} runner points -> {int(p.n_out.sum())}; "
+          f"r_t {p.r_t.min():.3f}-{p.r_t.max():.3f} m, y_t {np.median(p.y_t):.3f} m, z_t {np.median(p.z_t):.3f} m "
+          f"(medians); {1e3 * sum(result.timings.values()) / result.n_frames:.2f} ms/frame")
+    print(f"wrote {len(written['frames'])} file(s) to {args.output}")
+    return 0

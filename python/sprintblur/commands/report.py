@@ -1,0 +1,42 @@
+"""``sprintblur report``: the paper's figures and tables for a recording, as PNG + HTML."""
+from __future__ import annotations
+
+import argparse
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "report", help="write the paper's figures for a recording (PNG images and an HTML page)",
+        description="Runs the chain with the original data, the previous method and the proposed "
+                    "correction, then writes Fig. 2 (displacement per frame and fitted curve), Fig. 3 "
+                    "(head y and z), side/rear/front views of chosen frames (Figs. 7-9) and the parameters.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="examples:\n  sprintblur report sprint.lvx -o report/\n"
+               "  sprintblur report sprint.lvx -o report/ --frames 10,50,90 --overwrite")
+    from ._common import add_input_options
+
+    add_input_options(p)
+    p.add_argument("-o", "--output", required=True, help="report folder")
+    p.add_argument("--frames", help="comma-separated frame numbers to draw (default: three across the run)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing report folder")
+    p.set_defaults(func=run)
+
+
+def parse_frames(text):
+    if not text:
+        return None
+    try:
+        return [int(v) for v in text.split(",")]
+    except ValueError:
+        raise ValueError(f"--frames must be comma-separated integers, got {text!r}") from None
+
+
+def run(args) -> int:
+    from ..report import write_report
+    from ._common import load_and_run
+
+    frames = parse_frames(args.frames)
+    rec, job = load_and_run(args, ["none", "sor", "previous", "proposed"])
+    out = write_report(args.output, job.results, show_frames=frames, notes=job.notes, overwrite=args.overwrite)
+    print(f"report written to {out}/index.html")
+    return 0

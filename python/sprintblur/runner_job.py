@@ -1,0 +1,58 @@
+"""The job behind ``sprintblur correct`` and ``sprintblur report``: a file (or the built-in
+recording) -> track axes -> the runner's points -> the chain with one or more methods."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Optional, Sequence
+
+import numpy as np
+
+from .config import ChainConfig
+from .extraction import ExtractionConfig, ExtractionResult, extract_runner
+from .mounting import Mounting
+from .pipeline import SequenceResult, process_sequence
+from .progress import Progress
+
+
+@dataclass
+class JobResult:
+    points: np.ndarray                 # runner's points used, track axes
+    times: np.ndarray
+    results: dict                      # method -> SequenceResult
+    extraction: Optional[ExtractionResult] = None
+    mounting: Optional[Mounting] = None
+    notes: list = field(default_factory=list)
+
+
+def run_chain(points_track, times, methods: Sequence[str], config: Optional[ChainConfig] = None,
+              extract: bool = True, extraction: Optional[ExtractionConfig] = None,
+              t0: Optional[float] = None, n_frames: Optional[int] = None) -> JobResult:
+    """Find the runner (unless ``extract`` is False) and run the chain with every method."""
+    config = config or ChainConfig()
+    pts = np.asarray(points_track, dtype=np.float64)
+    t = np.asarray(times, dtype=np.float64)
+    notes = []
+    found = None
+    with Progress("chain", len(methods) + (1 if extract else 0)) as bar:
+        if extract:
+            found = extract_runner(pts, t, extraction, config.frame_duration)
+            seen = int(np.isfinite(found.centroids[:, 0]).sum())
+            notes.append(f"runner found in {seen} of {len(found.frames)} frames, "
+                         f"{int(found.mask.sum())} of {len(pts)} points")
+            pts, t = pts[found.mask], t[found.mask]
+            bar.step("runner extraction")
+        if len(pts) == 0:
+            raise ValueError("no runner points found: check the mounting pose and the lane box")
+        results = {}
+        for m in methods:
+            results[m] = process_sequence(pts, t, method=m, config=config, t0=t0, n_frames=n_frames)
+            bar.step(m)
+    return JobResult(pts, t, results, found, notes=notes)
+
+
+def recording_to_track(recording, mounting: Optional[Mounting] = None, sensor_axes: bool = True):
+    """(points in track axes, times, the mounting used) of a PointRecording."""
+    if not sensor_axes:
+        return recording.points, recording.times, None
+    mount = mounting or Mounting.from_device(recording.device) or Mounting()
+    return mount.to_track(recording.points), recording.times, mount
