@@ -79,6 +79,7 @@ def test_frames_per_file_and_one_file(tmp_path, rec, fmt):
     res = write_frames(one, [{"points": c, "times": f.times} for c, f in zip(corrected, frames)], one_file=True,
                        parameters=params)
     back = read(one)
+    assert back.metadata["detected"] == ("las" if fmt == "las" else "text" if fmt == "csv" else fmt)
     assert back.metadata["frame"].tolist() == [i for i, c in enumerate(corrected) for _ in range(len(c))]
     assert res["table"][0] == str(tmp_path / "all.frames.csv")
 

@@ -332,7 +332,7 @@ def _select(index: LvxIndex, origin, time_window):
         t0, t1 = time_window
         # Whole packages whose time span can reach the window; points are cut exactly afterwards.
         rel = (index.package_ns - origin) * 1e-9
-        sel = sel[(rel <= t1) & (rel >= t0 - 0.001)]
+        sel = sel[(rel <= t1) & (rel >= t0 - 0.005)]
     return sel
 
 

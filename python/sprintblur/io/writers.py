@@ -185,18 +185,19 @@ def write_table(base, parameters: dict, metrics=None, *, extra=None, overwrite=F
     return csv_path, json_path
 
 
-def write_frames(out, frames, *, format="pcd", one_file=False, times=None, parameters=None, metrics=None,
+def write_frames(out, frames, *, format=None, one_file=False, times=None, parameters=None, metrics=None,
                  overwrite=False, protect=(), pcd_encoding="binary", ply_binary=True, prefix="frame") -> dict:
     """Write corrected frames.
 
     frames: a sequence of (N_i, 3) arrays, ``sprintblur.frames.Frame`` objects, PointRecordings or
     dicts of per-point columns (points, times, reflectivity, ...). times: optional per-frame
-    time arrays for frames given as plain arrays. one_file: False -> ``out`` is a directory
+    time arrays for frames given as plain arrays. format: pcd (default for a directory), ply, las,
+    laz, csv or npz; for one file, the extension decides unless given. one_file: False -> ``out`` is a directory
     with ``<prefix>_<index:05d><ext>`` files; True -> ``out`` is one file with a ``frame`` field.
     parameters: per-frame values (dict of 1-D arrays, one entry a frame); metrics: scalars or
     per-frame arrays. Returns {"frames": [paths], "table": (csv, json) or None}.
     """
-    fmt = _format_of(out, format) if one_file and format is None else format
+    fmt = _format_of(out, format) if one_file else (format or "pcd")
     if fmt not in FORMATS:
         raise ValueError(f"unknown output format {fmt!r} (known: {', '.join(FORMATS)})")
     frames = list(frames)
