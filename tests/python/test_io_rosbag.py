@@ -173,3 +173,15 @@ def test_ros2_mcap_storage_and_storage_file_path(tmp_path):
     lone.write_bytes(storage_file.read_bytes())
     with pytest.raises(ValueError, match="metadata.yaml"):
         read(lone)
+
+
+@pytest.mark.parametrize("ros2", [False, True])
+def test_empty_bags(tmp_path, ros2):
+    nothing = tmp_path / ("n2" if ros2 else "n.bag")
+    _write(nothing, ros2, {})
+    with pytest.raises(ValueError, match="no point clouds.*topics: none"):
+        read(nothing)
+    silent = tmp_path / ("s2" if ros2 else "s.bag")
+    _write(silent, ros2, {"/livox/lidar": (CUSTOM, [])})
+    with pytest.raises(ValueError, match="has no messages"):
+        read(silent)
