@@ -184,7 +184,10 @@ def _decode(f, ix, sel, origin, point_interval_ns) -> PointRecording:
             g = group[b:b + DECODE_BLOCK]
             pk = sel[g]
             recs = np.ascontiguousarray(f.rows(off[pk] + h, length)).view(dt).reshape(len(g), m)
-            dst = (starts[g][:, None] + np.arange(m)).reshape(-1)
+            if g[-1] - g[0] + 1 == len(g):   # consecutive packages: one slice of the output
+                dst = slice(int(starts[g[0]]), int(starts[g[-1]]) + m)
+            else:
+                dst = (starts[g][:, None] + np.arange(m)).reshape(-1)
             points[dst] = np.stack([recs[a].astype(np.float64) * scale for a in "xyz"], axis=-1).reshape(-1, 3)
             refl[dst] = recs["reflectivity"].reshape(-1)
             tag[dst] = recs["tag"].reshape(-1)

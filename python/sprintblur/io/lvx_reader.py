@@ -292,7 +292,10 @@ def _decode(f, index: LvxIndex, packages, origin_ns, point_interval_ns, imu=True
                 continue
             out = lp.decode_records(recs, d, gen)
             k = lp.RETURNS[d]
-            dst = (starts[sel][:, None] + np.arange(r * k)).reshape(-1)
+            if sel[-1] - sel[0] + 1 == len(sel):   # consecutive packages: one slice of the output
+                dst = slice(int(starts[sel[0]]), int(starts[sel[-1]]) + r * k)
+            else:
+                dst = (starts[sel][:, None] + np.arange(r * k)).reshape(-1)
             points[dst] = out["points"]
             refl[dst] = out["reflectivity"]
             tag[dst] = out["tag"]
