@@ -19,11 +19,12 @@ def main(argv=None):
     ap.add_argument("--frames", type=int, default=106)
     a = ap.parse_args(argv)
     cfg = SimConfig(n_frames=a.frames)
-    gen, save = [], []
+    gen, cpu, save = [], [], []
     for _ in range(a.repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         rec = simulate(cfg, cache=False)
         gen.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
         with tempfile.TemporaryDirectory() as d:
             t0 = time.perf_counter()
             rec.save(d)
@@ -31,7 +32,8 @@ def main(argv=None):
     c = rec.runner_counts()
     h = len(c) // 2
     print(f"frames {a.frames}, beams {rec.n_packages * 96}, returns {len(rec.points)}")
-    print(f"simulate: best {min(gen):.2f} s, median {statistics.median(gen):.2f} s")
+    print(f"simulate: best {min(gen):.2f} s, median {statistics.median(gen):.2f} s wall "
+          f"(CPU {statistics.median(cpu):.2f} s; the machine may be shared)")
     print(f"save (LVX + sidecar): best {min(save):.2f} s, median {statistics.median(save):.2f} s")
     print(f"runner points per frame: first half {c[:h].mean():.0f}, second half {c[h:].mean():.0f}")
 

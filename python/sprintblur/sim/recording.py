@@ -184,6 +184,7 @@ class Recording:
             "axes": "sensor frame in the LVX file (x optical axis, y left, z up); truth and surfaces in "
                     "track axes (x running direction, y left, z up, origin at the start line on the ground)",
             "generation_seconds": self.generation_seconds,
+            "generation_cpu_seconds": self.metadata.get("generation_cpu_seconds", float("nan")),
         }
         return md
 
@@ -300,9 +301,10 @@ def simulate(config: SimConfig | None = None, *, cache: bool = False, cache_dir=
                 return Recording.load(d)
             except ValueError:
                 pass  # a stale or damaged entry: regenerate it below
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     out = simulate_arrays(cfg)
     rec = _from_arrays(cfg, out, time.perf_counter() - t0)
+    rec.metadata["generation_cpu_seconds"] = time.process_time() - c0
     if cache:
         rec.save(recording_dir(cfg.key(), cache_dir), overwrite=True)
     return rec
