@@ -11,9 +11,10 @@ exact one of the mesh at that instant, and the blur of a frame comes from the mo
 during the frame. The hit point in segment coordinates is what ground truth carries to
 the frame's reference time.
 
-Cost control: rays are first tested against a bounding sphere of the whole body at their
-own time (cheap), then against each segment's bounding sphere; only the survivors are
-posed and cast. A frame of ~12,000 rays typically needs a few thousand pose evaluations.
+Cost control (it never changes a result): each segment's bounding sphere is posed on a
+time grid at most 0.4 ms fine and enlarged by the farthest any body point can move in half
+a grid step plus 2 cm; only rays passing a sphere are posed exactly and cast against that
+segment. A frame of ~12,000 beams typically needs a few thousand exact pose evaluations.
 """
 from __future__ import annotations
 
