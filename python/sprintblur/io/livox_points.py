@@ -146,18 +146,16 @@ def decode_records(records, data_type: int, generation: int = 1) -> dict:
         refl.append(records["reflectivity" + s])
         tag.append(records["tag" + s] if ("tag" + s) in dt.names else np.zeros(records.shape, np.uint8))
     shape = records.shape
-    r = shape[-1] if len(shape) else 1
+    if not shape:
+        raise ValueError("records must be an array of at least one dimension")
     # Stack returns on a new axis after the record axis, then flatten: returns stay adjacent.
-    points = np.stack(pts, axis=-2).reshape(-1, 3)
-    out = {
-        "points": points,
+    return {
+        "points": np.stack(pts, axis=-2).reshape(-1, 3),
         "reflectivity": np.stack(refl, axis=-1).reshape(-1).astype(np.uint8),
         "tag": np.stack(tag, axis=-1).reshape(-1).astype(np.uint8),
         "return_index": np.broadcast_to(np.arange(k, dtype=np.uint8), shape + (k,)).reshape(-1).copy(),
-        "record": np.broadcast_to(np.arange(r, dtype=np.int64)[:, None], shape + (k,)).reshape(-1).copy()
-        if len(shape) else np.zeros(k, np.int64),
+        "record": np.broadcast_to(np.arange(shape[-1], dtype=np.int64)[:, None], shape + (k,)).reshape(-1).copy(),
     }
-    return out
 
 
 def point_times_ns(package_ns, records_per_package: int, returns: int, interval_ns) -> np.ndarray:

@@ -63,6 +63,13 @@ class LvxIndex:
 class _File:
     """A read-only memory map (an empty file gets an empty buffer)."""
 
+    def __init__(self, path):
+        self.path = os.fspath(path)
+        self.size = os.path.getsize(self.path)
+        self._f = open(self.path, "rb")
+        self.mm = mmap.mmap(self._f.fileno(), 0, access=mmap.ACCESS_READ) if self.size else b""
+        self.buf = np.frombuffer(self.mm, dtype=np.uint8) if self.size else np.zeros(0, np.uint8)
+
     def rows(self, offsets, width: int) -> np.ndarray:
         """Copy ``width`` bytes at each of ``offsets`` into a (len(offsets), width) array.
 
@@ -74,13 +81,6 @@ class _File:
         if offsets.min() < 0 or offsets.max() + width > self.size:
             raise ValueError(f"{self.path}: read past the end of the file")
         return np.lib.stride_tricks.sliding_window_view(self.buf, width)[offsets]
-
-    def __init__(self, path):
-        self.path = os.fspath(path)
-        self.size = os.path.getsize(self.path)
-        self._f = open(self.path, "rb")
-        self.mm = mmap.mmap(self._f.fileno(), 0, access=mmap.ACCESS_READ) if self.size else b""
-        self.buf = np.frombuffer(self.mm, dtype=np.uint8) if self.size else np.zeros(0, np.uint8)
 
     def close(self):
         self.buf = None
