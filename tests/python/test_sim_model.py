@@ -113,3 +113,31 @@ def test_scan_pattern_fov_and_coverage():
     # Non-repetitive: the pattern of the second 50 ms differs from the first.
     h2, v2 = sp.angles((i + 12000) * 4167e-9, i % 6)
     assert np.mean(np.hypot(h2 - h, v2 - v)) > 0.5
+
+
+def test_culling_never_changes_a_hit(body):
+    """The caster's sphere culling against a brute-force cast of every ray at its own time
+    against every segment."""
+    from sprintblur.sim.raycast import BodyCaster
+    kin = SprintKinematics(body)
+    caster = BodyCaster(body, kin)
+    rng = np.random.default_rng(0)
+    m = 4000
+    times = 3.0 + np.sort(rng.uniform(0, 0.01, m))
+    o = np.tile([-10.0, 0.0, 0.8], (m, 1))
+    target = np.stack([kin.distance(times) + rng.uniform(-1, 1, m), rng.uniform(-0.6, 0.6, m),
+                       rng.uniform(0, 1.9, m)], 1)
+    d = target - o
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    (rng_c, seg_c, _, _), = caster.cast(o, [d], times)
+    rot, pos = kin.pose(times)
+    best = np.full(m, np.inf)
+    for k in range(body.n_segments):
+        ol = np.einsum("mji,mj->mi", rot[:, k], o - pos[:, k])
+        dl = np.einsum("mji,mj->mi", rot[:, k], d)
+        dist, _ = caster.meshes[k].cast(ol, dl)
+        best = np.minimum(best, dist)
+    assert np.isfinite(best).sum() > 1000
+    assert np.array_equal(np.isfinite(best), np.isfinite(rng_c))
+    hit = np.isfinite(best)
+    assert np.allclose(best[hit], rng_c[hit], atol=1e-5)
