@@ -137,7 +137,7 @@ def test_culling_never_changes_a_hit(body):
         dl = np.einsum("mji,mj->mi", rot[:, k], d)
         dist, _ = caster.meshes[k].cast(ol, dl)
         best = np.minimum(best, dist)
-    assert np.isfinite(best).sum() > 1000
+    assert np.isfinite(best).sum() > 500 and (~np.isfinite(best)).sum() > 500
     assert np.array_equal(np.isfinite(best), np.isfinite(rng_c))
     hit = np.isfinite(best)
     assert np.allclose(best[hit], rng_c[hit], atol=1e-5)
