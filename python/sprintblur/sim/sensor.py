@@ -26,13 +26,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-
-def rotation_rpy(roll_deg, pitch_deg, yaw_deg):
-    r, p, y = np.radians([roll_deg, pitch_deg, yaw_deg])
-    rx = np.array([[1, 0, 0], [0, np.cos(r), -np.sin(r)], [0, np.sin(r), np.cos(r)]])
-    ry = np.array([[np.cos(p), 0, np.sin(p)], [0, 1, 0], [-np.sin(p), 0, np.cos(p)]])
-    rz = np.array([[np.cos(y), -np.sin(y), 0], [np.sin(y), np.cos(y), 0], [0, 0, 1]])
-    return rz @ ry @ rx
+from ..mounting import rotation_rpy  # one definition of the mounting rotation
 
 
 @dataclass(frozen=True)
