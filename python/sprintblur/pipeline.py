@@ -27,6 +27,11 @@ from .motion import (Displacement, DisplacementCurve, centroid_track, fit_displa
                      frame_displacement, radius_per_frame)
 
 
+# The stages each method depends on.
+METHOD_STAGES = {"none": ("split",), "sor": ("split", "sor"), "previous": ("split", "sor", "estimate", "correct"),
+                 "proposed": ("split", "sor", "estimate", "correct")}
+
+
 @dataclass(frozen=True)
 class FrameParameters:
     """Per-frame values of a processed sequence (one entry per frame)."""
@@ -71,6 +76,12 @@ class SequenceResult:
     def seconds_per_frame(self) -> dict:
         n = max(self.n_frames, 1)
         return {k: v / n for k, v in self.timings.items()}
+
+    def method_seconds_per_frame(self) -> float:
+        """What the method itself costs a frame: the stages it needs (the chain estimates the
+        parameters for every method, so that they can be compared, but "none" uses none)."""
+        n = max(self.n_frames, 1)
+        return sum(self.timings.get(stage, 0.0) for stage in METHOD_STAGES[self.method]) / n
 
 
 def process_sequence(points, times, method: str = "proposed", config: Optional[ChainConfig] = None,

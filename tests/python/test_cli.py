@@ -4,11 +4,18 @@ import sys
 from sprintblur.cli import main
 
 
-def test_demo_runs_and_reports(capsys):
-    assert main(["demo"]) == 0
+def test_demo_runs_and_reports(capsys, tmp_path):
+    out_dir = tmp_path / "demo"
+    assert main(["demo", "--out", str(out_dir), "--no-recognition"]) == 0
     out = capsys.readouterr().out
-    for word in ("frames: 106", "proposed", "previous", "r_t"):
+    for word in ("frames: 106", "proposed", "previous", "r_t", "precision"):
         assert word in out
+    assert (out_dir / "index.html").exists()
+    # Running it again replaces its own earlier report; a foreign folder is left alone.
+    assert main(["demo", "--out", str(out_dir), "--no-recognition"]) == 0
+    other = tmp_path / "mine"
+    other.mkdir()
+    assert main(["demo", "--out", str(other), "--no-recognition"]) == 2
 
 
 def test_no_command_is_usage_error(capsys):
@@ -16,7 +23,8 @@ def test_no_command_is_usage_error(capsys):
 
 
 def test_bad_option_exits_2():
-    r = subprocess.run([sys.executable, "-m", "sprintblur", "demo", "--curve", "spline"], capture_output=True, text=True)
+    r = subprocess.run([sys.executable, "-m", "sprintblur", "correct", "x.lvx", "-o", "o", "--method", "magic"],
+                       capture_output=True, text=True)
     assert r.returncode == 2 and "invalid choice" in r.stderr
 
 

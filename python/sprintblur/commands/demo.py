@@ -1,47 +1,139 @@
-"""``sprintblur demo``: the chain on the built-in data, every method side by side."""
+"""``sprintblur demo``: the main job on the built-in default recording.
+
+The simulated Tele-15 recording of a sprint start (106 frames, 5.3 s; generated once, then
+cached) -> the runner found in the full scene -> the chain with every method -> geometric
+error against the ground truth -> recognition by the shipped PointNet++ (Tables I-III) ->
+the report with the paper's figures.
+"""
 from __future__ import annotations
 
 import argparse
+import time
+from pathlib import Path
 
 import numpy as np
 
 from ..config import ChainConfig, METHODS
-from ..pipeline import process_sequence
+
+PAPER = {"all": {"none": 37.0, "previous": 53.2, "proposed": 69.6},
+         "first": {"none": 27.8, "proposed": 61.2}, "second": {"none": 45.9, "proposed": 80.6}}
+PAPER_POINTS = {"first": {"none": 1859.0, "proposed": 1782.4}, "second": {"none": 614.5, "proposed": 590.6}}
 
 
 def register(sub) -> None:
     p = sub.add_parser(
-        "demo", help="run the chain on built-in data and print what it did",
-        description="Runs frames -> SOR -> correction with every method on the built-in runner "
-                    "stream and prints the per-frame parameters and timings.",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog="examples:\n  sprintblur demo\n  sprintblur demo --seed 3 --curve polynomial")
-    p.add_argument("--seed", type=int, default=0, help="seed of the generated stream (default 0)")
-    p.add_argument("--curve", choices=["sprint", "polynomial"], default="sprint",
-                   help="form of the displacement curve that gives r_t (default sprint)")
+        "demo", help="the main job: the chain, metrics, recognition and report on the built-in recording",
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="examples:\n  sprintblur demo\n  sprintblur demo --out /tmp/demo --no-recognition")
+    p.add_argument("--out", default="sprintblur-demo", help="report folder (default ./sprintblur-demo)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the report folder even if it does not hold an earlier sprintblur report")
+    p.add_argument("--no-recognition", action="store_true", help="skip the PointNet++ evaluation")
+    p.add_argument("--repeats", type=int, default=5, help="recognition repeats with different sampling seeds")
     p.set_defaults(func=run)
 
 
-def run(args) -> int:
-    from ..synthetic import runner_stream
+def _is_our_report(path: Path) -> bool:
+    return (path / "index.html").is_file() and (path / "parameters.json").is_file()
 
-    points, times = runner_stream(seed=args.seed)
-    config = ChainConfig(curve=args.curve)
-    print(f"input: generated runner stream, {points.shape[0]} points over {times[-1] - times[0]:.2f} s")
-    results = {m: process_sequence(points, times, method=m, config=config) for m in METHODS}
+
+def _geometry(rec, result, mask):
+    """Per-half means of the simulator's metrics for one method's output frames."""
+    from ..sim import frame_metrics, summarize
+
+    rows = []
+    for i, (pts, kept) in enumerate(zip(result.frames, result.kept)):
+        truth = rec.frame_truth(int(result.params.frame_index[i]), mask=mask)
+        rows.append(frame_metrics(np.asarray(pts, np.float64), truth, index=np.asarray(kept)))
+    return summarize(rows)
+
+
+def run(args) -> int:
+    from ..extraction import extract_runner, precision_recall
+    from ..pipeline import process_sequence
+    from ..report import write_report
+    from ..sim import default_recording
+
+    out = Path(args.out)
+    overwrite = args.overwrite or (out.exists() and _is_our_report(out))
+    if out.exists() and not overwrite:
+        raise FileExistsError(f"{out} exists and is not an earlier sprintblur report; use --overwrite or --out")
+    t0 = time.perf_counter()
+    rec = default_recording()
+    print(f"input: built-in recording, simulated Livox Tele-15 10 m behind the start, "
+          f"{len(rec.points)} returns in {rec.n_frames} frames ({time.perf_counter() - t0:.1f} s to load or generate)")
+    pts, times = rec.points_track(), rec.times
+    found = extract_runner(pts, times)
+    truth_runner = rec.label_mask("runner")
+    precision, recall = precision_recall(found.mask, truth_runner)
+    print(f"runner extraction: {int(found.mask.sum())} points, precision {precision:.3f}, recall {recall:.3f} "
+          f"(against the simulator's labels)")
+    config = ChainConfig(drop_sparse_frames=True)
+    sel = found.mask
+    results = {m: process_sequence(pts[sel], times[sel], method=m, config=config, t0=0.0, n_frames=rec.n_frames)
+               for m in METHODS}
     ref = results["proposed"]
-    p = ref.params
-    half = p.t_ref.size // 2
-    print(f"frames: {ref.n_frames} of {config.frame_duration * 1e3:.0f} ms; "
-          f"fitted curve ({ref.curve.form}): "
-          + ", ".join(f"{k}={v:.3g}" for k, v in ref.curve.params.items() if not isinstance(v, list)))
-    print(f"{'':10s}{'first half':>14s}{'second half':>14s}")
-    for name, values in (("points", p.n_raw), ("after SOR", p.n_sor), ("r_t [m]", p.r_t),
-                         ("y_t [m]", p.y_t), ("z_t [m]", p.z_t)):
-        print(f"{name:10s}{np.mean(values[:half]):14.3f}{np.mean(values[half:]):14.3f}")
-    print(f"{'method':10s}{'points/frame':>14s}{'depth x [m]':>14s}{'ms/frame':>14s}")
+    cp = ref.curve.params
+    print(f"frames: {ref.n_frames}; displacement curve (sprint model): v_max {cp['v_max']:.2f} m/s, "
+          f"tau {cp['tau']:.2f} s; r_t {ref.params.r_t.min():.3f}-{ref.params.r_t.max():.3f} m, "
+          f"median y_t {np.median(ref.params.y_t):.3f} m, z_t {np.median(ref.params.z_t):.3f} m")
+
+    print("\ngeometry against the ground truth (metres; depth = extent along x, true = without blur)")
+    print(f"{'method':10s}{'half':>7s}{'points':>8s}{'mean err':>10s}{'p95 err':>9s}{'chamfer':>9s}"
+          f"{'depth':>7s}{'true':>7s}{'ms/frame':>10s}")
+    metrics = {}
     for m, r in results.items():
-        depth = np.mean([np.ptp(f[:, 0]) for f in r.frames])
-        ms = 1e3 * sum(r.timings.values()) / r.n_frames
-        print(f"{m:10s}{np.mean(r.params.n_out):14.1f}{depth:14.3f}{ms:14.3f}")
+        g = _geometry(rec, r, sel)
+        ms = 1e3 * r.method_seconds_per_frame()
+        metrics[m] = {k: g["all"][k] for k in ("mean_error", "p95_error", "chamfer_visible") if k in g["all"]}
+        for half, key in (("first", "first_half"), ("second", "second_half")):
+            s = g[key]
+            print(f"{m:10s}{half:>7s}{s.get('n_points', float('nan')):8.0f}{s['mean_error']:10.3f}"
+                  f"{s['p95_error']:9.3f}{s['chamfer_visible']:9.3f}{s['depth']:7.2f}{s['depth_true']:7.2f}{ms:10.2f}")
+
+    tables = {}
+    if not args.no_recognition:
+        tables = _recognition(results, metrics, args.repeats)
+    notes = [f"Built-in recording: {rec!r}",
+             f"Runner extraction: precision {precision:.3f}, recall {recall:.3f} against the simulator's labels."]
+    report = write_report(out, results, tables=tables, notes=notes, overwrite=overwrite,
+                          truth_frames=None)
+    print(f"\nreport: {report}/index.html")
     return 0
+
+
+def _recognition(results, metrics, repeats):
+    """Tables I-III with the shipped weights, the paper's figures beside ours."""
+    try:
+        from ..recognition.evaluate import evaluate_methods
+    except ImportError as e:  # torch is an optional extra
+        print(f"\nrecognition skipped: {e} (pip install '.[recognition]')")
+        return {}
+    frames = {m: r.frames for m, r in results.items()}
+    seconds = {m: r.method_seconds_per_frame() for m, r in results.items()}
+    rec = evaluate_methods(frames, repeats=repeats, seconds_per_frame=seconds, metrics=metrics)
+    rows = {part: [] for part in ("all", "first", "second")}
+    print(f"\nrecognition as person by PointNet++ ({repeats} repeats, mean +- std) beside the paper")
+    print(f"{'method':10s}{'all [%]':>14s}{'paper':>7s}{'first [%]':>14s}{'pts':>7s}{'paper':>13s}"
+          f"{'second [%]':>14s}{'pts':>7s}{'paper':>13s}")
+    for row in rec.summary():
+        m = row["method"]
+        line = f"{m:10s}"
+        for part in ("all", "first", "second"):
+            mean, std = row[f"acc_{part}_mean"], row[f"acc_{part}_std"]  # already in %
+            paper = PAPER[part].get(m)
+            paper_s = "" if paper is None else f"{paper:.1f}"
+            if part == "all":
+                line += f"{mean:8.1f}+-{std:4.1f}{paper_s:>7s}"
+            else:
+                pp = PAPER_POINTS[part].get(m)
+                paper_s = "" if paper is None else f"{paper:.1f}% {pp:.0f}"
+                line += f"{mean:8.1f}+-{std:4.1f}{row[f'points_{part}_mean']:7.0f}{paper_s:>13s}"
+            rows[part].append({"method": m, "accuracy [%]": round(mean, 1), "std [%]": round(std, 1),
+                               "mean points": round(row[f"points_{part}_mean"], 1),
+                               "paper accuracy [%]": PAPER[part].get(m),
+                               **({"paper points": PAPER_POINTS[part].get(m)} if part != "all" else {})})
+        print(line)
+    return {"Table I: recognition accuracy, all frames": rows["all"],
+            "Table II: first half of the run": rows["first"],
+            "Table III: second half of the run": rows["second"]}
