@@ -216,8 +216,15 @@ def test_las_refusals(tmp_path, cloud):
     las = laspy.LasData(laspy.LasHeader(point_format=6, version="1.4"))
     las.x, las.y, las.z = cloud["xyz"].astype(np.float64).T
     las.write(str(p))
-    p.write_bytes(p.read_bytes()[:-300])
-    with pytest.raises(ValueError, match=str(p)):
+    good = p.read_bytes()
+    p.write_bytes(good[:-300])
+    with pytest.raises(ValueError, match="truncated"):
+        read_las(p)
+    p.write_bytes(good[:100] + struct.pack("<I", 4_000_000_000) + good[104:])   # number of VLRs
+    with pytest.raises(ValueError, match="absurd LAS VLR count"):
+        read_las(p)
+    p.write_bytes(good[:96] + struct.pack("<I", 10**9) + good[100:])            # offset to the points
+    with pytest.raises(ValueError, match="do not fit"):
         read_las(p)
 
 

@@ -66,10 +66,36 @@ def _to_recording(path, pts, header, extra_meta) -> PointRecording:
     return PointRecording(points, times, metadata=meta, **opt)
 
 
+def check_header(path):
+    """Refuse a LAS header whose sizes and counts cannot fit the file, before laspy trusts them
+    (a damaged VLR count would otherwise make it loop for billions of records)."""
+    import struct
+
+    size = os.path.getsize(path)
+    with open(path, "rb") as f:
+        head = f.read(375)
+    if len(head) < 227 or not head.startswith(b"LASF"):
+        raise ValueError(f"{path}: not a LAS file or header truncated ({size} bytes)")
+    major, minor = head[24], head[25]
+    header_size, point_offset, n_vlrs = struct.unpack_from("<HII", head, 94)
+    if major != 1 or minor > 4:
+        raise ValueError(f"{path}: unsupported LAS version {major}.{minor}")
+    if header_size < 227 or header_size > size or point_offset > size or point_offset < header_size:
+        raise ValueError(f"{path}: LAS header size {header_size} / point offset {point_offset} do not fit "
+                         f"the file ({size} bytes)")
+    if n_vlrs * 54 > point_offset - header_size:
+        raise ValueError(f"{path}: absurd LAS VLR count {n_vlrs} for {point_offset - header_size} bytes of VLRs")
+    if minor >= 4 and len(head) >= 247:
+        evlr_start, n_evlrs = struct.unpack_from("<QI", head, 235)
+        if n_evlrs and (evlr_start > size or n_evlrs * 60 > size - evlr_start):
+            raise ValueError(f"{path}: absurd LAS EVLR count {n_evlrs} at byte {evlr_start} ({size} bytes)")
+
+
 def read_las(path, *, max_points=None) -> PointRecording:
     """Read a LAS/LAZ file (all points, or the first ``max_points``)."""
     laspy = _laspy()
     path = os.fspath(path)
+    check_header(path)
     try:
         with laspy.open(path) as reader:
             h = reader.header
@@ -78,6 +104,11 @@ def read_las(path, *, max_points=None) -> PointRecording:
             n = int(h.point_count)
             if n > MAX_POINTS:
                 raise ValueError(f"{path}: absurd LAS point count {n}")
+            if not h.are_points_compressed:
+                need = h.offset_to_point_data + n * h.point_format.size
+                if need > os.path.getsize(path):
+                    raise ValueError(f"{path}: LAS header announces {n} points ({need} bytes), the file has "
+                                     f"{os.path.getsize(path)} bytes (truncated, or an absurd count)")
             take = n if max_points is None else min(n, int(max_points))
             pts = reader.read_points(take)
             if len(pts) != take:
@@ -88,14 +119,16 @@ def read_las(path, *, max_points=None) -> PointRecording:
         if str(e).startswith(path):
             raise
         raise ValueError(f"{path}: {e}") from None
-    except (laspy.errors.LaspyException, OSError, EOFError) as e:
-        raise ValueError(f"{path}: cannot read LAS/LAZ ({e})") from None
+    except (laspy.errors.LaspyException, OSError, EOFError, MemoryError, Exception) as e:
+        # A damaged header can make laspy fail anywhere (struct errors, huge VLR sizes, ...).
+        raise ValueError(f"{path}: cannot read LAS/LAZ ({type(e).__name__}: {e})") from None
 
 
 def iter_las(path, *, chunk_points: int = 1_000_000):
     """Yield the file ``chunk_points`` points at a time (laspy's chunk iterator)."""
     laspy = _laspy()
     path = os.fspath(path)
+    check_header(path)
     with laspy.open(path) as reader:
         if reader.header.are_points_compressed:
             _check_laz(laspy, path)

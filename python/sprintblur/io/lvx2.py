@@ -152,7 +152,7 @@ def _index(f, allow_truncated):
                          f"which the file does not list")
     if (hdr["timestamp"] > np.iinfo(np.int64).max).any():
         raise _err(path, "package timestamp does not fit in int64 ns")
-    return dict(version=(v0, v1, v2, v3), frame_ms=int(frame_ms), devices=devices, frames=np.array(frames, np.int64),
+    return dict(version=(v0, v1, v2, v3), frame_ms=int(frame_ms), devices=devices, frames=np.array(frames, np.uint64),
                 first=np.array(first, np.int64), offset=off, hdr=hdr, truncated=truncated)
 
 

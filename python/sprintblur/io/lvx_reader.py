@@ -234,7 +234,7 @@ def _index(f, allow_truncated=False) -> LvxIndex:
         ns = lp.decode_timestamps(hdr["timestamp_type"], hdr["timestamp"])
     except ValueError as e:
         raise _err(path, str(e)) from None
-    return LvxIndex(path, (v0, v1, v2, v3), gen, int(frame_ms), devices, np.array(frame_index, np.int64),
+    return LvxIndex(path, (v0, v1, v2, v3), gen, int(frame_ms), devices, np.array(frame_index, np.uint64),
                     np.array(frame_offset, np.int64), np.array(first, np.int64), package_offset, hdr, ns, truncated)
 
 
@@ -309,7 +309,7 @@ def _decode(f, index: LvxIndex, packages, origin_ns, point_interval_ns, imu=True
             "time_origin_ns": int(origin_ns), "time_source": "package timestamp + record index x point interval",
             "devices": index.devices, "n_packages": int(len(packages)),
             "data_types": sorted({int(t) for t in np.unique(types)}),
-            "lvx_frames": np.unique(index.frame_index[frames_of]) if len(packages) else np.zeros(0, np.int64),
+            "lvx_frames": np.unique(index.frame_index[frames_of]) if len(packages) else np.zeros(0, np.uint64),
             "truncated": index.truncated}
     if len({d["device_index"] for d in index.devices}) > 1:
         meta["device_index"] = dev

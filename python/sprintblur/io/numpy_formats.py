@@ -10,7 +10,6 @@ go to ``metadata["fields"]``, everything else to ``metadata["arrays"]``.
 from __future__ import annotations
 
 import os
-import zipfile
 
 import numpy as np
 
@@ -38,15 +37,17 @@ def read_npy(path, *, time_unit="s", require_time=False) -> PointRecording:
 
 def read_npz(path, *, require_time=False) -> PointRecording:
     path = os.fspath(path)
+    # A damaged zip archive can fail in many ways (BadZipFile, zlib.error, NotImplementedError
+    # for a mangled compression method, RuntimeError, ...): all of them mean "cannot read".
     try:
         z = np.load(path, allow_pickle=False)
-    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as e:
-        raise ValueError(f"{path}: not a readable .npz file ({e})") from None
+    except Exception as e:
+        raise ValueError(f"{path}: not a readable .npz file ({type(e).__name__}: {e})") from None
     with z:
         try:
             data = {k: z[k] for k in z.files}
-        except (ValueError, OSError, EOFError, zipfile.BadZipFile) as e:
-            raise ValueError(f"{path}: corrupt .npz member ({e})") from None
+        except Exception as e:
+            raise ValueError(f"{path}: corrupt .npz member ({type(e).__name__}: {e})") from None
     if "points" not in data:
         raise ValueError(f"{path}: .npz has no 'points' array (keys: {', '.join(data) or 'none'})")
     pts = data.pop("points")
