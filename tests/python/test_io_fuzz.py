@@ -54,3 +54,38 @@ def test_damaged_files_never_crash(tmp_path):
                 outcomes["ok"] += 1
             path.unlink()
     assert outcomes["refused"] > 100 and outcomes["ok"] > 10
+
+
+def test_damaged_bags_never_crash(tmp_path):
+    import shutil
+
+    from test_io_rosbag import CUSTOM, _custom, _store, _write
+
+    rng = np.random.default_rng(2)
+    _write(tmp_path / "g.bag", False, {"/l": (CUSTOM, [_custom(_store(False), k, 20, rng)[0] for k in range(3)])})
+    _write(tmp_path / "g2", True, {"/l": (CUSTOM, [_custom(_store(True), k, 20, rng)[0] for k in range(3)])})
+    db = next((tmp_path / "g2").glob("*.db3"))
+    refused = 0
+    for name, src in (("bag", tmp_path / "g.bag"), ("db3", db)):
+        good = src.read_bytes()
+        for trial in range(int(os.environ.get("FUZZ", 60))):
+            b = bytearray(good)
+            if trial % 3 == 0:
+                b = b[:int(rng.integers(0, len(b)))]
+            else:
+                span = len(b) if trial % 3 == 1 else min(len(b), 600)
+                for _ in range(int(rng.integers(1, 4))):
+                    b[int(rng.integers(0, span))] = int(rng.integers(0, 256))
+            if name == "bag":
+                target = tmp_path / f"t{trial}.bag"
+                target.write_bytes(bytes(b))
+            else:
+                target = tmp_path / f"d{trial}"
+                target.mkdir()
+                shutil.copy(db.parent / "metadata.yaml", target)
+                (target / db.name).write_bytes(bytes(b))
+            try:
+                assert isinstance(read(target, topic="/l"), PointRecording)
+            except ValueError:
+                refused += 1
+    assert refused > 20

@@ -240,9 +240,18 @@ def iter_bag(path, *, topic=None, time_field=None, max_messages=None):
         raise ValueError(f"{path}: cannot open the bag ({type(e).__name__}: {e})") from None
     try:
         conns = _choose(path, reader, topic)
-        for k, (conn, _, raw) in enumerate(reader.messages(connections=conns)):
+        messages = reader.messages(connections=conns)
+        k = -1
+        while True:
+            k += 1
             if max_messages is not None and k >= max_messages:
                 return
+            try:
+                conn, _, raw = next(messages)
+            except StopIteration:
+                return
+            except Exception as e:   # a damaged bag fails inside rosbags' reader (index, chunk, SQL errors)
+                raise ValueError(f"{path}: cannot read message {k} ({type(e).__name__}: {e})") from None
             try:
                 if _is_custom(conn.msgtype):
                     got = _custom_fast(raw, reader.is2)
@@ -265,7 +274,10 @@ def iter_bag(path, *, topic=None, time_field=None, max_messages=None):
                 raise ValueError(f"{path}: message {k} on {conn.topic} cannot be decoded "
                                  f"({type(e).__name__}: {e})") from None
     finally:
-        reader.close()
+        try:
+            reader.close()
+        except Exception:   # closing a damaged bag must not hide the error that got us here
+            pass
         if tmp is not None:
             tmp.cleanup()
 
