@@ -185,3 +185,30 @@ def test_empty_bags(tmp_path, ros2):
     _write(silent, ros2, {"/livox/lidar": (CUSTOM, [])})
     with pytest.raises(ValueError, match="has no messages"):
         read(silent)
+
+
+def test_pointcloud2_rows_padding_and_big_endian():
+    store = _store(True)
+    T = store.types
+    PF = T["sensor_msgs/msg/PointField"]
+    w, h, step, row = 3, 2, 16, 3 * 16 + 8          # organised cloud, 8 padding bytes a row
+    dt = np.dtype({"names": ["x", "y", "z", "t"], "formats": [">f4", ">f4", ">f4", ">u4"],
+                   "offsets": [0, 4, 8, 12], "itemsize": 16})
+    data = np.zeros((h, row), np.uint8)
+    pts = np.zeros((h, w), dt)
+    pts["x"] = np.arange(6).reshape(2, 3)
+    pts["t"] = np.arange(6).reshape(2, 3) * 1000
+    for r in range(h):
+        data[r, :w * step] = np.frombuffer(pts[r].tobytes(), np.uint8)
+    msg = T["sensor_msgs/msg/PointCloud2"](
+        header=_header(store, 10**18, "f"), height=h, width=w,
+        fields=[PF(name=n, offset=o, datatype=c, count=1) for n, o, c in (("x", 0, 7), ("y", 4, 7), ("z", 8, 7), ("t", 12, 6))],
+        is_bigendian=True, point_step=step, row_step=row, data=data.reshape(-1), is_dense=True)
+    xyz, t_ns, extras, src = rb._cloud2(msg, None, "mem")
+    assert xyz[:, 0].tolist() == [0, 1, 2, 3, 4, 5]
+    assert (t_ns - 10**18).tolist() == [0, 1000, 2000, 3000, 4000, 5000] and "offset" in src
+    short = T["sensor_msgs/msg/PointCloud2"](
+        header=msg.header, height=h, width=w, fields=msg.fields, is_bigendian=True, point_step=step,
+        row_step=row, data=data.reshape(-1)[:-10], is_dense=True)
+    with pytest.raises(ValueError, match="row_step x height"):
+        rb._cloud2(short, None, "mem")
