@@ -17,13 +17,14 @@ and where.
 """
 from __future__ import annotations
 
-import datetime as _dt
 import os
 import struct
 import tempfile
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from . import livox_points as lp
 
 SIGNATURE = b"livox_tech"
 MAGIC = 0xAC0EA767
@@ -33,32 +34,10 @@ DEVICE_INFO = struct.Struct("<16s16sBBB6f")     # 59 bytes
 FRAME_HEADER = struct.Struct("<QQQ")            # 24 bytes
 PACKAGE_HEADER = struct.Struct("<BBBBBIBB8s")   # 19 bytes
 
-DEVICE_TYPES = {0: "hub", 1: "mid-40/mid-100", 2: "tele-15", 3: "horizon", 6: "mid-70", 7: "avia"}
-# Per-point time spacing (ns) by device type.
-POINT_SPACING_NS = {1: 10_000, 2: 4_167, 3: 4_167, 6: 10_000, 7: 4_167}
-
-# Point layouts by data type: numpy dtype and points per package.
-_XYZ = [("x", "<i4"), ("y", "<i4"), ("z", "<i4"), ("reflectivity", "u1")]
-_SPH = [("depth", "<u4"), ("theta", "<u2"), ("phi", "<u2"), ("reflectivity", "u1")]
-POINT_DTYPES = {
-    0: (np.dtype(_XYZ), 100),
-    1: (np.dtype(_SPH), 100),
-    2: (np.dtype(_XYZ + [("tag", "u1")]), 96),
-    3: (np.dtype(_SPH + [("tag", "u1")]), 96),
-    4: (np.dtype([("x1", "<i4"), ("y1", "<i4"), ("z1", "<i4"), ("reflectivity1", "u1"), ("tag1", "u1"),
-                  ("x2", "<i4"), ("y2", "<i4"), ("z2", "<i4"), ("reflectivity2", "u1"), ("tag2", "u1")]), 48),
-    5: (np.dtype([("theta", "<u2"), ("phi", "<u2"), ("depth1", "<u4"), ("reflectivity1", "u1"), ("tag1", "u1"),
-                  ("depth2", "<u4"), ("reflectivity2", "u1"), ("tag2", "u1")]), 48),
-    6: (np.dtype([("gyro_x", "<f4"), ("gyro_y", "<f4"), ("gyro_z", "<f4"),
-                  ("acc_x", "<f4"), ("acc_y", "<f4"), ("acc_z", "<f4")]), 1),
-    7: (np.dtype([(f"{k}{i}", t) for i in (1, 2, 3) for k, t in
-                  (("x", "<i4"), ("y", "<i4"), ("z", "<i4"), ("reflectivity", "u1"), ("tag", "u1"))]), 30),
-    8: (np.dtype([("theta", "<u2"), ("phi", "<u2")] + [(f"{k}{i}", t) for i in (1, 2, 3) for k, t in
-                  (("depth", "<u4"), ("reflectivity", "u1"), ("tag", "u1"))]), 30),
-}
-assert [POINT_DTYPES[k][0].itemsize for k in range(9)] == [13, 9, 14, 10, 28, 16, 24, 42, 22]
-
-TELE15_PACKAGE_BYTES = PACKAGE_HEADER.size + 96 * 14  # 1,363
+# Point layouts, per-point intervals and the decoding of every data type live in
+# livox_points, shared with the streaming reader.
+TELE15_RECORD = lp.record_layout(2)[0]
+TELE15_PACKAGE_BYTES = PACKAGE_HEADER.size + 96 * TELE15_RECORD.itemsize  # 1,363
 
 
 @dataclass
@@ -174,7 +153,7 @@ def write_lvx(path, points_mm, reflectivity, tag, package_timestamp_ns, *, devic
 
     pkg_dtype = np.dtype([("device_index", "u1"), ("version", "u1"), ("slot_id", "u1"), ("lidar_id", "u1"),
                           ("reserved", "u1"), ("status_code", "<u4"), ("timestamp_type", "u1"),
-                          ("data_type", "u1"), ("timestamp", "<u8"), ("points", POINT_DTYPES[2][0], (96,))])
+                          ("data_type", "u1"), ("timestamp", "<u8"), ("points", TELE15_RECORD, (96,))])
     assert pkg_dtype.itemsize == TELE15_PACKAGE_BYTES
     pk = np.zeros(len(ts), dtype=pkg_dtype)
     pk["device_index"] = device.device_index
@@ -225,51 +204,6 @@ def write_lvx(path, points_mm, reflectivity, tag, package_timestamp_ns, *, devic
 # ---------------------------------------------------------------------------------------
 # Reader
 # ---------------------------------------------------------------------------------------
-def _timestamp_ns(ts_type: int, raw: bytes, where: str) -> int:
-    if ts_type in (0, 1, 2, 4):
-        return struct.unpack("<Q", raw)[0]
-    if ts_type == 3:  # PPS + GPS: UTC year (since 2000), month, day, hour, then us in the hour
-        year, month, day, hour = raw[0], raw[1], raw[2], raw[3]
-        us = struct.unpack("<I", raw[4:8])[0]
-        try:
-            base = _dt.datetime(2000 + year, month, day, hour, tzinfo=_dt.timezone.utc)
-        except ValueError as exc:
-            raise ValueError(f"{where}: bad UTC timestamp {tuple(raw[:4])}") from exc
-        return int(base.timestamp()) * 1_000_000_000 + us * 1000
-    raise ValueError(f"{where}: unknown timestamp type {ts_type}")
-
-
-def _spherical(depth_mm, theta, phi):
-    d = depth_mm.astype(np.float64) * 1e-3
-    th = np.radians(theta.astype(np.float64) * 0.01)
-    ph = np.radians(phi.astype(np.float64) * 0.01)
-    return np.stack([d * np.sin(th) * np.cos(ph), d * np.sin(th) * np.sin(ph), d * np.cos(th)], axis=1)
-
-
-def _decode(dtype_id, arr):
-    """(points (K, 3) m, reflectivity, tag, return slot per row) for one data type."""
-    if dtype_id in (0, 2):
-        pts = np.stack([arr["x"], arr["y"], arr["z"]], 1).astype(np.float64) * 1e-3
-        tag = arr["tag"] if dtype_id == 2 else np.zeros(len(arr), np.uint8)
-        return pts, arr["reflectivity"], tag, np.arange(len(arr))
-    if dtype_id in (1, 3):
-        tag = arr["tag"] if dtype_id == 3 else np.zeros(len(arr), np.uint8)
-        return _spherical(arr["depth"], arr["theta"], arr["phi"]), arr["reflectivity"], tag, np.arange(len(arr))
-    if dtype_id in (4, 7):
-        k = 2 if dtype_id == 4 else 3
-        pts = np.concatenate([np.stack([arr[f"x{i}"], arr[f"y{i}"], arr[f"z{i}"]], 1) for i in range(1, k + 1)]) * 1e-3
-        refl = np.concatenate([arr[f"reflectivity{i}"] for i in range(1, k + 1)])
-        tag = np.concatenate([arr[f"tag{i}"] for i in range(1, k + 1)])
-        return pts.astype(np.float64), refl, tag, np.tile(np.arange(len(arr)), k)
-    if dtype_id in (5, 8):
-        k = 2 if dtype_id == 5 else 3
-        pts = np.concatenate([_spherical(arr[f"depth{i}"], arr["theta"], arr["phi"]) for i in range(1, k + 1)])
-        refl = np.concatenate([arr[f"reflectivity{i}"] for i in range(1, k + 1)])
-        tag = np.concatenate([arr[f"tag{i}"] for i in range(1, k + 1)])
-        return pts, refl, tag, np.tile(np.arange(len(arr)), k)
-    raise ValueError(f"unknown data type {dtype_id}")
-
-
 def read_lvx(path) -> LvxFile:
     """Parse an LVX v1.1 file strictly (ValueError on anything malformed)."""
     path = os.fspath(path)
@@ -321,15 +255,18 @@ def read_lvx(path) -> LvxFile:
                 raise ValueError(f"{path}: truncated package header at byte {p} (frame {len(frames) - 1})")
             di, ver, slot, lid, rsv, status, tst, dt, tsraw = PACKAGE_HEADER.unpack_from(data, p)
             where = f"{path}: package at byte {p}"
-            if dt not in POINT_DTYPES:
+            if dt not in lp.RECORD_LAYOUTS[1]:
                 raise ValueError(f"{where}: unknown data type {dt}")
             if di not in dev_type:
                 raise ValueError(f"{where}: device index {di} not among the {n_dev} devices")
-            pdt, npts = POINT_DTYPES[dt]
+            pdt, npts = lp.record_layout(dt)
             end = p + PACKAGE_HEADER.size + pdt.itemsize * npts
             if end > nxt:
                 raise ValueError(f"{where}: {pdt.itemsize * npts} bytes of type-{dt} points run past the frame end {nxt}")
-            ts = _timestamp_ns(tst, tsraw, where)
+            try:
+                ts = int(lp.decode_timestamps(np.array([tst]), np.frombuffer(tsraw, np.uint8))[0])
+            except ValueError as exc:
+                raise ValueError(f"{where}: {exc}") from None
             row = len(pkg_rows)
             pkg_rows.append((di, ver, slot, lid, rsv, status, tst, dt, ts, len(frames) - 1))
             blocks.setdefault(dt, []).append((row, data[p + PACKAGE_HEADER.size:end]))
@@ -346,25 +283,18 @@ def read_lvx(path) -> LvxFile:
     parts = []
     imu = None
     for dt, items in blocks.items():
-        pdt, npts = POINT_DTYPES[dt]
+        pdt, npts = lp.record_layout(dt)
         rows = np.array([r for r, _ in items], dtype=np.int64)
-        arr = np.frombuffer(b"".join(b for _, b in items), dtype=pdt)
-        pkg_of = np.repeat(rows, npts)
-        slot = np.tile(np.arange(npts), len(rows))
-        if dt == 6:
-            imu_arr = np.zeros(len(arr), dtype=pdt.descr + [("time_ns", "<i8")])
-            for name in pdt.names:
-                imu_arr[name] = arr[name]
-            imu_arr["time_ns"] = hdr["timestamp_ns"][pkg_of]
-            imu = imu_arr
+        arr = np.frombuffer(b"".join(b for _, b in items), dtype=pdt).reshape(len(rows), npts)
+        if dt == lp.IMU_DATA_TYPE:
+            imu = lp.decode_imu(arr, hdr["timestamp_ns"][rows])
             continue
-        pts, refl, tag, k = _decode(dt, arr)
-        pkg = pkg_of[k]
-        spacing = np.array([POINT_SPACING_NS.get(dev_type[d], 0) for d in hdr["device_index"][pkg]], dtype=np.int64)
-        t = hdr["timestamp_ns"][pkg] + slot[k] * spacing
-        # Order rows by package, then by point slot (and return) for a file-order stream.
-        order = np.lexsort((np.arange(len(pkg)), slot[k], pkg))
-        parts.append((pkg[order], pts[order], refl[order], tag[order], t[order]))
+        dec = lp.decode_records(arr, dt)
+        k = lp.RETURNS[dt]
+        spacing = np.array([lp.POINT_INTERVAL_NS.get(dev_type[d], 0) for d in hdr["device_index"][rows]],
+                           dtype=np.int64)
+        t = lp.point_times_ns(hdr["timestamp_ns"][rows], npts, k, spacing)
+        parts.append((np.repeat(rows, npts * k), dec["points"], dec["reflectivity"], dec["tag"], t))
     if parts:
         pkg = np.concatenate([q[0] for q in parts])
         order = np.argsort(pkg, kind="stable")
