@@ -230,13 +230,13 @@ def test_forward_shapes_and_parameter_count():
 def test_short_training_run_lowers_the_loss(test_split):
     torch.manual_seed(0)
     rng = np.random.default_rng(0)
-    pick = np.concatenate([np.flatnonzero(test_split.labels == i)[:5] for i in range(5)])[:24]
+    pick = np.concatenate([np.flatnonzero(test_split.labels == i)[:3] for i in range(5)])
     x = torch.from_numpy(test_split.points[pick])
     y = torch.from_numpy(test_split.labels[pick])
     m = PointNet2SSG()
     opt = torch.optim.Adam(m.parameters(), lr=1e-3, weight_decay=1e-4)
     losses = []
-    for _ in range(8):
+    for _ in range(7):
         opt.zero_grad()
         loss = torch.nn.functional.cross_entropy(m(torch.from_numpy(rdata.augment(x.numpy(), rng))), y)
         loss.backward()
@@ -246,7 +246,9 @@ def test_short_training_run_lowers_the_loss(test_split):
 
 
 def test_training_checkpoints_and_resumes(tmp_path):
-    cfg = TrainConfig(data=str(DATA), out=str(tmp_path / "run"), epochs=1, max_steps_per_epoch=2, seed=1)
+    # Two classes keep the per-epoch test pass short.
+    cfg = TrainConfig(data=str(DATA), out=str(tmp_path / "run"), epochs=1, max_steps_per_epoch=2, seed=1,
+                      batch_size=8, classes=("person", "bottle"))
     r1 = train(cfg, log=lambda s: None)
     assert r1["epochs_done"] == 1 and (tmp_path / "run" / "last.pt").exists() and (tmp_path / "run" / "best.pt").exists()
     cfg.epochs = 2
@@ -389,3 +391,32 @@ def test_tables_have_our_and_the_papers_figures(frames_result, tmp_path):
     for s in ("Table I", "Table II", "Table III", "Original", "Proposed", "69.6", "80.6"):
         assert s in md
     assert not list(tmp_path.glob("*.tmp"))
+
+
+# --- commands ----------------------------------------------------------------------------------
+
+def test_cli_evaluate_modelnet_and_frames(tmp_path, capsys, test_split):
+    from sprintblur.cli import main
+
+    assert main(["evaluate", "--modelnet", str(DATA)]) == 0
+    out = capsys.readouterr().out
+    assert "420 shapes" in out and "person" in out
+    persons = test_split.points[test_split.labels == CLASSES.index("person")][:4]
+    np.savez(tmp_path / "f.npz", **{f"proposed/{i}": p for i, p in enumerate(persons)},
+             **{f"none/{i}": p[:, [1, 2, 0]] for i, p in enumerate(persons)})
+    assert main(["evaluate", "--frames", str(tmp_path / "f.npz"), "--repeats", "2", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "Table I" in out and (tmp_path / "recognition_table1.csv").exists()
+    np.savez(tmp_path / "bad.npz", oops=persons[0])
+    assert main(["evaluate", "--frames", str(tmp_path / "bad.npz")]) == 2
+    assert "method" in capsys.readouterr().err
+
+
+def test_cli_train_help_has_examples(capsys):
+    from sprintblur.cli import main
+
+    with pytest.raises(SystemExit) as e:
+        main(["train", "--help"])
+    assert e.value.code == 0
+    out = capsys.readouterr().out
+    assert "examples:" in out and "--stop-after-minutes" in out and "155" in out

@@ -7,6 +7,7 @@ EPILOG = """examples:
   sprintblur train --data ../shared/data/modelnet40_5class --out /tmp/sprintblur-train
   SPRINTBLUR_MODELNET=/data/ModelNet40 sprintblur train --epochs 40 --out runs/short
   sprintblur train --out /tmp/sprintblur-train --stop-after-minutes 50   # run in parts; rerun to resume
+  sprintblur train --out /tmp/sprintblur-train --precision bf16 --export-to weights.pt
 
 Rerunning with the same --out resumes after the last finished epoch (last.pt).
 Weights of the best test accuracy are in <out>/best.pt, per-epoch metrics in <out>/log.jsonl.
@@ -29,6 +30,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--precision", choices=("fp32", "bf16"), default="fp32",
                    help="bf16: matrix products in bfloat16 under autocast, several times faster on CPUs "
                         "with AMX; evaluation stays float32 (default: %(default)s)")
+    p.add_argument("--export-to", default=None, metavar="PATH",
+                   help="after training, write the weights of the best epoch (best.pt) to PATH for inference")
     p.add_argument("--stop-after-minutes", type=float, default=0.0,
                    help="stop cleanly after the epoch that passes this many minutes (0 = never)")
 
@@ -43,6 +46,13 @@ def run(args) -> int:
     result = train(cfg, log=lambda s: print(s, flush=True))
     best = result["best"]
     print(f"done: {result['epochs_done']} epochs, best test accuracy {best['overall']:.4f} at epoch {best['epoch']}")
+    if args.export_to:
+        from pathlib import Path
+
+        from ..recognition.train import export_weights
+
+        export_weights(Path(args.out) / "best.pt", args.export_to)
+        print(f"wrote {args.export_to}")
     return 0
 
 

@@ -99,11 +99,19 @@ def to_csv(result, part: str) -> str:
     return buf.getvalue()
 
 
+def _chmod_like_open(fd: int) -> None:
+    """mkstemp creates files 0600; give the result the mode open() would (0666 less umask)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.fchmod(fd, 0o666 & ~umask)
+
+
 def atomic_write_text(path: str | os.PathLike, text: str) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
     try:
+        _chmod_like_open(fd)
         with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
             f.write(text)
         os.replace(tmp, path)

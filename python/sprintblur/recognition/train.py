@@ -57,12 +57,20 @@ class TrainConfig:
             raise ValueError(f"num_points must be >= 512 (the first layer samples 512), got {self.num_points}")
 
 
+def _chmod_like_open(fd: int) -> None:
+    """mkstemp creates files 0600; give the result the mode open() would (0666 less umask)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.fchmod(fd, 0o666 & ~umask)
+
+
 def atomic_save(obj, path: str | os.PathLike) -> None:
     """torch.save to a temporary file in the same folder, then rename over the target."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
     try:
+        _chmod_like_open(fd)
         with os.fdopen(fd, "wb") as f:
             torch.save(obj, f)
             f.flush()
@@ -180,6 +188,21 @@ def train(config: TrainConfig, log=print) -> dict:
             log(f"stopping after {config.stop_after_minutes} minutes; resume with the same command")
             break
     return {"epochs_done": len(history), "history": history, "best": best, "out": str(out)}
+
+
+def export_weights(checkpoint: str | os.PathLike, dest: str | os.PathLike) -> dict:
+    """Write the inference part of a best.pt / last.pt checkpoint (weights, classes, epoch and
+    test accuracy) to dest, atomically. Returns what was written, less the weights."""
+    ck = torch.load(checkpoint, map_location="cpu", weights_only=False)
+    if "model" not in ck:
+        raise ValueError(f"{checkpoint}: no model weights in the checkpoint")
+    cfg = ck.get("config", {})
+    test = ck.get("test") or (ck.get("history") or [{}])[-1]
+    meta = {"arch": "pointnet2_ssg", "classes": list(ck.get("classes", cfg.get("classes", CLASSES))),
+            "epoch": ck.get("epoch"), "test": test,
+            "config": {k: v for k, v in cfg.items() if k not in ("data", "out")}}
+    atomic_save({"model": {k: v.detach().clone() for k, v in ck["model"].items()}, **meta}, dest)
+    return meta
 
 
 def main(argv=None) -> int:
