@@ -260,6 +260,15 @@ def test_training_checkpoints_and_resumes(tmp_path):
     assert [e["epoch"] for e in lines] == [1, 2]
     assert {"train_loss", "train_acc", "test_acc", "test_per_class", "seconds_per_step"} <= set(lines[0])
     assert not list((tmp_path / "run").glob("*.tmp"))
+    # Both checkpoints export to inference weights that load and classify two classes.
+    from sprintblur.recognition.train import export_weights
+
+    for which in ("best", "last"):
+        meta = export_weights(tmp_path / "run" / f"{which}.pt", tmp_path / f"{which}_w.pt")
+        assert meta["classes"] == ["person", "bottle"] and meta["epoch"] in (1, 2)
+        model, classes = ev.load_model(tmp_path / f"{which}_w.pt")
+        assert classes == ("person", "bottle") and model(torch.rand(2, 1024, 3)).shape == (2, 2)
+    assert export_weights(tmp_path / "run" / "last.pt", tmp_path / "l.pt")["epoch"] == 2
     with pytest.raises(ValueError, match="batch_size"):
         train(TrainConfig(data=str(DATA), out=str(tmp_path / "x"), batch_size=1))
 

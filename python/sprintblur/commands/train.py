@@ -31,7 +31,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="bf16: matrix products in bfloat16 under autocast, several times faster on CPUs "
                         "with AMX; evaluation stays float32 (default: %(default)s)")
     p.add_argument("--export-to", default=None, metavar="PATH",
-                   help="after training, write the weights of the best epoch (best.pt) to PATH for inference")
+                   help="after training, write the inference weights to PATH (see --export-from)")
+    p.add_argument("--export-from", choices=("best", "last"), default="best",
+                   help="which epoch --export-to writes: the best test accuracy (best.pt, the earliest on a "
+                        "tie) or the last one (last.pt) (default: %(default)s)")
     p.add_argument("--stop-after-minutes", type=float, default=0.0,
                    help="stop cleanly after the epoch that passes this many minutes (0 = never)")
 
@@ -51,7 +54,7 @@ def run(args) -> int:
 
         from ..recognition.train import export_weights
 
-        export_weights(Path(args.out) / "best.pt", args.export_to)
+        export_weights(Path(args.out) / f"{args.export_from}.pt", args.export_to)
         print(f"wrote {args.export_to}")
     return 0
 

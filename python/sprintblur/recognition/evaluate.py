@@ -140,6 +140,7 @@ def evaluate_methods(frames_by_method: Mapping[str, Sequence], model: PointNet2S
     frames_by_method: name -> list of (N_i, 3) frames; all methods need the same number of
     frames (the halves are compared frame for frame). `up` names the input's vertical axis
     (or give a 3x3 `rotation` into z-up axes). Frames with no points count as not recognised.
+    The summary gives per method the mean and sample standard deviation (n - 1) over repeats.
     """
     if not frames_by_method:
         raise ValueError("frames_by_method is empty")

@@ -197,9 +197,14 @@ def export_weights(checkpoint: str | os.PathLike, dest: str | os.PathLike) -> di
     if "model" not in ck:
         raise ValueError(f"{checkpoint}: no model weights in the checkpoint")
     cfg = ck.get("config", {})
-    test = ck.get("test") or (ck.get("history") or [{}])[-1]
+    if "history" in ck:  # last.pt: the epoch counts from 0 there, the scores are in the history
+        h = ck["history"][-1]
+        epoch = h["epoch"]
+        test = {"overall": h["test_acc"], "class_mean": h["test_class_mean"], "per_class": h["test_per_class"]}
+    else:
+        epoch, test = ck.get("epoch"), ck.get("test")
     meta = {"arch": "pointnet2_ssg", "classes": list(ck.get("classes", cfg.get("classes", CLASSES))),
-            "epoch": ck.get("epoch"), "test": test,
+            "epoch": epoch, "test": test,
             "config": {k: v for k, v in cfg.items() if k not in ("data", "out")}}
     atomic_save({"model": {k: v.detach().clone() for k, v in ck["model"].items()}, **meta}, dest)
     return meta
