@@ -113,23 +113,29 @@ def _recognition(results, metrics, repeats):
     seconds = {m: r.method_seconds_per_frame() for m, r in results.items()}
     rec = evaluate_methods(frames, repeats=repeats, seconds_per_frame=seconds, metrics=metrics)
     rows = {part: [] for part in ("all", "first", "second")}
-    print(f"\nrecognition as person by PointNet++ ({repeats} repeats, mean +- std) beside the paper")
-    print(f"{'method':10s}{'all [%]':>14s}{'paper':>7s}{'first [%]':>14s}{'pts':>7s}{'paper':>13s}"
+    print(f"\nrecognition as person by PointNet++ ({repeats} repeats, mean +- std) beside the paper; "
+          f"p = mean softmax probability of 'person'")
+    print(f"{'method':10s}{'all [%]':>14s}{'paper':>7s}{'p':>6s}{'first [%]':>14s}{'pts':>7s}{'paper':>13s}"
           f"{'second [%]':>14s}{'pts':>7s}{'paper':>13s}")
     for row in rec.summary():
         m = row["method"]
+        prob = rec.methods[m].person_prob
+        half = prob.shape[1] // 2
+        p_part = {"all": float(prob.mean()), "first": float(prob[:, :half].mean()),
+                  "second": float(prob[:, half:].mean())}
         line = f"{m:10s}"
         for part in ("all", "first", "second"):
             mean, std = row[f"acc_{part}_mean"], row[f"acc_{part}_std"]  # already in %
             paper = PAPER[part].get(m)
             paper_s = "" if paper is None else f"{paper:.1f}"
             if part == "all":
-                line += f"{mean:8.1f}+-{std:4.1f}{paper_s:>7s}"
+                line += f"{mean:8.1f}+-{std:4.1f}{paper_s:>7s}{p_part['all']:6.3f}"
             else:
                 pp = PAPER_POINTS[part].get(m)
                 paper_s = "" if paper is None else f"{paper:.1f}% {pp:.0f}"
                 line += f"{mean:8.1f}+-{std:4.1f}{row[f'points_{part}_mean']:7.0f}{paper_s:>13s}"
             rows[part].append({"method": m, "accuracy [%]": round(mean, 1), "std [%]": round(std, 1),
+                               "mean p(person)": round(p_part[part], 3),
                                "mean points": round(row[f"points_{part}_mean"], 1),
                                "paper accuracy [%]": PAPER[part].get(m),
                                **({"paper points": PAPER_POINTS[part].get(m)} if part != "all" else {})})
