@@ -19,7 +19,7 @@ import struct
 
 import numpy as np
 
-from .lvx_reader import MAGIC, MAX_DEVICES, PUBLIC_HEADER, SIGNATURE, _File, _err
+from .lvx_reader import MAGIC, MAX_DEVICES, PUBLIC_HEADER, SIGNATURE, _cut, _err, _File
 from .recording import PointRecording
 
 PRIVATE_HEADER = struct.Struct("<IB")
@@ -225,13 +225,7 @@ def read_lvx2(path, *, point_interval_ns=None, time_window=None, max_points=None
             counts = (hdr["length"][sel] // _SIZES[hdr["data_type"][sel]]).astype(np.int64)
             sel = sel[:np.searchsorted(np.cumsum(counts), int(max_points)) + 1]
         rec = _decode(f, ix, sel, origin, point_interval_ns)
-    if time_window is not None:
-        rec = rec.subset((rec.times >= time_window[0]) & (rec.times < time_window[1]))
-        rec.metadata["time_window"] = tuple(map(float, time_window))
-    if max_points is not None and len(rec) > max_points:
-        rec = rec.subset(slice(0, int(max_points)))
-        rec.metadata["limited_to_max_points"] = int(max_points)
-    return rec
+    return _cut(rec, time_window, max_points)
 
 
 def iter_lvx2(path, *, chunk_frames: int = 20, point_interval_ns=None, allow_truncated=False):
