@@ -54,19 +54,39 @@ class ExtractionResult:
     frame_indices: list       # per frame: the runner's indices into the input stream
     centroids: np.ndarray     # (F, 3), NaN where the runner was not seen
     background: np.ndarray    # (N,) True for points of the static background
-    frames: list              # the Frame objects the stream was cut into
+    frames: list              # the Frame objects holding points (their .index says where they lie)
 
     def runner_points(self, points):
         return [np.asarray(points)[idx] for idx in self.frame_indices]
 
 
-def _voxel_keys(points: np.ndarray, size: float) -> np.ndarray:
-    cells = np.floor(points / size).astype(np.int64) + (1 << 20)
-    return (cells[:, 0] << 42) | (cells[:, 1] << 21) | cells[:, 2]
+def _voxel_ids(points: np.ndarray, size: float) -> np.ndarray:
+    """A dense int64 id per occupied voxel: equal ids exactly when the voxels are equal.
+
+    Cells are numbered from the cloud's own corner, so no coordinate in the accepted range can
+    alias another; where the cloud's extent in cells does not fit one int64, rows are compared
+    whole instead.
+    """
+    scaled = np.floor(points / size)
+    if scaled.size and np.abs(scaled).max() >= 2.0 ** 62:
+        raise ValueError(f"voxel_size {size:g} m is too small for coordinates up to "
+                         f"{np.abs(points).max():g} m")
+    cells = scaled.astype(np.int64)
+    if cells.shape[0] == 0:
+        return np.zeros(0, np.int64)
+    cells -= cells.min(axis=0)
+    extent = cells.max(axis=0).astype(object) + 1   # Python ints: the product cannot overflow
+    if extent[0] * extent[1] * extent[2] < 2 ** 63:
+        return (cells[:, 0] * int(extent[1] * extent[2]) + cells[:, 1] * int(extent[2]) + cells[:, 2])
+    return np.unique(cells, axis=0, return_inverse=True)[1].reshape(-1).astype(np.int64)
 
 
 def background_mask(points, times, voxel_size=0.15, window=0.5, static_fraction=0.5) -> np.ndarray:
-    """True for points in voxels occupied during at least ``static_fraction`` of the windows."""
+    """True for points in voxels occupied during at least ``static_fraction`` of the windows.
+
+    Only windows that hold points count, so a gap in the recording (the sensor paused) neither
+    allocates anything nor makes the static scene look transient.
+    """
     data, _ = as_points(points)
     t = as_times(times, data.shape[0])
     if data.shape[0] == 0:
@@ -75,12 +95,15 @@ def background_mask(points, times, voxel_size=0.15, window=0.5, static_fraction=
     # Too few windows and a passing runner would fill a large share of them.
     window = min(window, span / 6.0) if span > 0 else window
     win = np.floor((t - t[0]) / window).astype(np.int64) if span > 0 else np.zeros(t.size, np.int64)
+    win = np.unique(win, return_inverse=True)[1].reshape(-1)     # dense: occupied windows only
     n_windows = int(win.max()) + 1
-    keys = _voxel_keys(data, voxel_size)
-    pairs = np.unique(np.stack([keys, win], axis=1), axis=0)  # (voxel, window) occupied
-    voxels, counts = np.unique(pairs[:, 0], return_counts=True)
-    static = voxels[counts >= static_fraction * n_windows]
-    return np.isin(keys, static)
+    voxels, voxel_of_point = np.unique(_voxel_ids(data, voxel_size), return_inverse=True)
+    voxel_of_point = voxel_of_point.reshape(-1)
+    # One int64 per (voxel, window) pair: voxels < N and windows < N, so the product fits.
+    occupied = np.unique(voxel_of_point * n_windows + win)
+    windows_per_voxel = np.bincount(occupied // n_windows, minlength=voxels.size)
+    static = windows_per_voxel >= static_fraction * n_windows
+    return static[voxel_of_point]
 
 
 def _group_stats(points):
@@ -99,7 +122,7 @@ def extract_runner(points, times, config: Optional[ExtractionConfig] = None,
     if cfg.lane_box is not None:
         box = np.asarray(cfg.lane_box, dtype=float)
         candidate &= ((data >= box[:, 0]) & (data <= box[:, 1])).all(axis=1)
-    frames = split_frames(data, t, frame_duration)
+    frames = split_frames(data, t, frame_duration, keep_empty=False)
     mask = np.zeros(data.shape[0], bool)
     frame_indices, centroids = [], np.full((len(frames), 3), np.nan)
     history: list = []  # (time, centroid) of the last sightings

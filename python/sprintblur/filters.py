@@ -11,7 +11,7 @@ from typing import Sequence
 import numpy as np
 
 from . import _core
-from ._validation import as_nonnegative, as_points, as_positive_int
+from ._validation import as_nonnegative, as_points, as_positive_int, as_threads
 
 SOR_DEFINITIONS = ("pcl", "open3d")
 
@@ -32,7 +32,7 @@ def correct_frame(points, r_t: float, y_t: float = math.inf, z_t: float = math.i
     r_t = as_nonnegative(r_t, "r_t")
     y_t = as_nonnegative(y_t, "y_t")
     z_t = as_nonnegative(z_t, "z_t")
-    out, counts = _core.constrained_centroid(data, r_t, y_t, z_t, threads=int(threads))
+    out, counts = _core.constrained_centroid(data, r_t, y_t, z_t, threads=as_threads(threads))
     out = out.astype(dtype, copy=False)
     return (out, counts) if return_counts else out
 
@@ -72,7 +72,7 @@ def statistical_outlier_mask(points, k: int = 10, std_ratio: float = 2.0, defini
     if data.shape[0] == 0:
         mask, mean, thr = np.zeros(0, bool), np.zeros(0), float("nan")
     else:
-        mask, mean, thr = _core.statistical_outlier_removal(data, k, std_ratio, definition, threads=int(threads))
+        mask, mean, thr = _core.statistical_outlier_removal(data, k, std_ratio, definition, threads=as_threads(threads))
     return (mask, mean, thr) if return_details else mask
 
 
@@ -94,7 +94,7 @@ def statistical_outlier_masks(frames: Sequence, k: int = 10, std_ratio: float = 
         if datas[i].shape[0] == 0:
             masks[i] = np.zeros(0, bool)
     results = _core.statistical_outlier_removal_batch([datas[i] for i in busy], k, std_ratio, definition,
-                                                      threads=int(threads))
+                                                      threads=as_threads(threads))
     for i, (mask, _, _) in zip(busy, results):
         masks[i] = mask
     return masks
@@ -106,7 +106,13 @@ def correct_frames(frames: Sequence, r_t, y_t, z_t, *, threads: int = 0) -> list
     n = len(checked)
     params = []
     for name, values in (("r_t", r_t), ("y_t", y_t), ("z_t", z_t)):
-        arr = np.broadcast_to(np.asarray(values, dtype=np.float64), (n,))
+        raw = np.asarray(values)
+        if raw.dtype.kind not in "fiu":
+            raise ValueError(f"{name} must be numbers (one, or one per frame), got dtype {raw.dtype}")
+        try:
+            arr = np.broadcast_to(raw.astype(np.float64), (n,))
+        except ValueError:
+            raise ValueError(f"{name} must be one number or one per frame ({n}), got shape {raw.shape}") from None
         params.append([as_nonnegative(v, f"{name}[{i}]") for i, v in enumerate(arr)])
-    results = _core.constrained_centroid_batch([d for d, _ in checked], *params, threads=int(threads))
+    results = _core.constrained_centroid_batch([d for d, _ in checked], *params, threads=as_threads(threads))
     return [out.astype(dtype, copy=False) for (out, _), (_, dtype) in zip(results, checked)]

@@ -29,33 +29,85 @@ class Frame:
         return int(self.points.shape[0])
 
 
+# Empty frames cost a few hundred bytes each; a stray timestamp days away must not allocate millions.
+MAX_FRAMES = 100_000   # 83 minutes of 50 ms frames
+
+
+def _span_error(t: np.ndarray, start: float, frame_duration: float, n_frames: int, max_frames: int) -> str:
+    msg = (f"the times span {t[-1] - start:.6g} s, {n_frames} frames of {frame_duration:g} s, more than "
+           f"max_frames = {max_frames}")
+    if t.size > 1:
+        gaps = np.diff(t)
+        i = int(np.argmax(gaps))
+        if gaps[i] > 0.5 * (t[-1] - t[0]):
+            msg += (f"; almost all of it is one gap of {gaps[i]:.6g} s after point {i} (t = {t[i]:.6g} s): "
+                    f"a stray or corrupt timestamp?")
+    msg += ("; times in milliseconds, microseconds or nanoseconds given as seconds? "
+            "Pass keep_empty=False to skip empty frames, or raise max_frames")
+    return msg
+
+
 def split_frames(points, times, frame_duration: float = 0.05, t0: Optional[float] = None,
-                 n_frames: Optional[int] = None) -> list[Frame]:
+                 n_frames: Optional[int] = None, *, keep_empty: bool = True,
+                 max_frames: int = MAX_FRAMES) -> list[Frame]:
     """Split a stream into consecutive frames of ``frame_duration`` seconds starting at ``t0``.
 
     ``t0`` defaults to the first timestamp; frames run to the last point unless ``n_frames``
     is given. Frames without points are kept (as empty frames) so frame k always starts at
-    ``t0 + k * frame_duration``. A point exactly on a boundary belongs to the later frame.
+    ``t0 + k * frame_duration``; more than ``max_frames`` of them is refused (a time span that
+    long is almost always a unit or timestamp error). With ``keep_empty=False`` only frames
+    holding points are returned (their ``index`` still says where they lie), so gaps in time
+    cost nothing. A point exactly on a boundary belongs to the later frame.
     """
     data, dtype = as_points(points)
     t = as_times(times, data.shape[0])
-    if not (np.isfinite(frame_duration) and frame_duration > 0):
+    if not (isinstance(frame_duration, (int, float, np.floating, np.integer)) and not isinstance(frame_duration, bool)
+            and np.isfinite(frame_duration) and frame_duration > 0):
         raise ValueError(f"frame_duration must be a finite number > 0, got {frame_duration!r}")
+    if isinstance(max_frames, bool) or not isinstance(max_frames, (int, np.integer)) or max_frames < 1:
+        raise ValueError(f"max_frames must be an integer >= 1, got {max_frames!r}")
+    if n_frames is not None and (isinstance(n_frames, bool) or not isinstance(n_frames, (int, np.integer))):
+        raise ValueError(f"n_frames must be an integer >= 0, got {n_frames!r}")
     if data.shape[0] == 0 and n_frames is None:
         return []
     start = float(t[0]) if t0 is None else float(t0)
     if not np.isfinite(start):
         raise ValueError(f"t0 must be finite, got {t0!r}")
     if n_frames is None:
+        if start > t[-1]:
+            raise ValueError(f"t0 = {start!r} s is after the last time ({float(t[-1])!r} s): no point falls in a frame")
         n_frames = int(np.floor((t[-1] - start) / frame_duration)) + 1
     if n_frames < 0:
         raise ValueError(f"n_frames must be >= 0, got {n_frames}")
+    src = data if dtype == data.dtype else data.astype(dtype)
+    if not keep_empty:
+        return _occupied_frames(src, t, start, frame_duration, int(n_frames))
+    if n_frames > max_frames:
+        raise ValueError(_span_error(t, start, frame_duration, n_frames, max_frames))
     edges = start + frame_duration * np.arange(n_frames + 1)
     cuts = np.searchsorted(t, edges, side="left")
-    src = data if dtype == data.dtype else data.astype(dtype)
     frames = []
     for k in range(n_frames):
         lo, hi = int(cuts[k]), int(cuts[k + 1])
         idx = np.arange(lo, hi)
         frames.append(Frame(k, float(edges[k]), float(edges[k + 1]), src[lo:hi], t[lo:hi], idx))
+    return frames
+
+
+def _occupied_frames(src, t, start, frame_duration, n_frames) -> list[Frame]:
+    """The frames that hold points, without visiting the empty ones between them."""
+    lo_all = int(np.searchsorted(t, start, side="left"))
+    k = np.floor((t[lo_all:] - start) / frame_duration).astype(np.int64)
+    # floor() and the edges computed as start + k * d can disagree by one ulp at a boundary:
+    # place each point by the same edges the kept-empty path uses.
+    k -= (t[lo_all:] < start + frame_duration * k)
+    k += (t[lo_all:] >= start + frame_duration * (k + 1))
+    k = k[k < n_frames]
+    ids, first = np.unique(k, return_index=True)
+    bounds = np.append(first, k.size) + lo_all
+    frames = []
+    for j, kk in enumerate(ids):
+        lo, hi = int(bounds[j]), int(bounds[j + 1])
+        e0, e1 = start + frame_duration * kk, start + frame_duration * (kk + 1)
+        frames.append(Frame(int(kk), float(e0), float(e1), src[lo:hi], t[lo:hi], np.arange(lo, hi)))
     return frames

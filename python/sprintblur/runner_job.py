@@ -11,6 +11,7 @@ from .config import ChainConfig
 from .extraction import ExtractionConfig, ExtractionResult, extract_runner
 from .mounting import Mounting
 from .pipeline import SequenceResult, process_sequence
+from .plausibility import PlausibilityLimits, check_track
 from .progress import Progress
 
 
@@ -22,15 +23,23 @@ class JobResult:
     extraction: Optional[ExtractionResult] = None
     mounting: Optional[Mounting] = None
     notes: list = field(default_factory=list)
+    warnings: list = field(default_factory=list)   # implausible figures let through on request
 
 
 def run_chain(points_track, times, methods: Sequence[str], config: Optional[ChainConfig] = None,
               extract: bool = True, extraction: Optional[ExtractionConfig] = None,
-              t0: Optional[float] = None, n_frames: Optional[int] = None) -> JobResult:
-    """Find the runner (unless ``extract`` is False) and run the chain with every method."""
+              t0: Optional[float] = None, n_frames: Optional[int] = None, check_plausible: bool = True,
+              limits: Optional[PlausibilityLimits] = None) -> JobResult:
+    """Find the runner (unless ``extract`` is False) and run the chain with every method.
+
+    The runner track is checked against what a sprinter can do (``plausibility.check_track``):
+    an impossible one is refused with its likely cause, or, with ``check_plausible=False``,
+    kept and listed in ``warnings``.
+    """
     config = config or ChainConfig()
     pts = np.asarray(points_track, dtype=np.float64)
     t = np.asarray(times, dtype=np.float64)
+    _check_times(t, config.frame_duration)
     notes = []
     found = None
     with Progress("chain", len(methods) + (1 if extract else 0)) as bar:
@@ -47,7 +56,25 @@ def run_chain(points_track, times, methods: Sequence[str], config: Optional[Chai
         for m in methods:
             results[m] = process_sequence(pts, t, method=m, config=config, t0=t0, n_frames=n_frames)
             bar.step(m)
-    return JobResult(pts, t, results, found, notes=notes)
+    first = results[methods[0]] if methods else None
+    warnings = check_track(first.params, config.frame_duration, config.r_scale, limits) if first else []
+    if warnings and check_plausible:
+        raise ValueError("implausible runner track: " + "; ".join(warnings) +
+                         " (check_plausible=False / --allow-implausible to go on anyway)")
+    return JobResult(pts, t, results, found, notes=notes + [f"warning: {w}" for w in warnings], warnings=warnings)
+
+
+def _check_times(t: np.ndarray, frame_duration: float) -> None:
+    """Refuse streams whose times cannot be cut into frames, naming the cause."""
+    if t.size < 2 or not np.isfinite(t).all():
+        return  # the chain's own checks say what is wrong
+    span = float(t.max() - t.min())
+    if span == 0:
+        raise ValueError(f"every point has the same time ({float(t[0]):g} s): the file carries no per-point "
+                         f"time, so it cannot be cut into {frame_duration * 1e3:g} ms frames (name the time "
+                         f"column with --time-column, or use a recording with per-point times)")
+    if span < 2 * frame_duration:
+        raise ValueError(f"the recording lasts {span:.4g} s, less than two {frame_duration * 1e3:g} ms frames")
 
 
 def recording_to_track(recording, mounting: Optional[Mounting] = None, sensor_axes: bool = True):
