@@ -9,7 +9,7 @@ import pypcd4
 import pytest
 
 from sprintblur.frames import split_frames
-from sprintblur.io.atomic import atomic_open
+from sprintblur.io.atomic import MANIFEST, atomic_open
 from sprintblur.io.read import detect_format, read
 from sprintblur.io.recording import PointRecording
 from sprintblur.io.writers import write_frames, write_recording, write_table
@@ -97,12 +97,14 @@ def test_no_overwrite_and_inputs_untouched(tmp_path, rec):
     d = tmp_path / "out"
     write_frames(d, [rec.points[:10], rec.points[10:20]], format="ply")
     stamp = (d / "frame_00001.ply").stat().st_mtime_ns
-    with pytest.raises(FileExistsError, match="frame_00000"):
+    with pytest.raises(FileExistsError, match="exists"):
         write_frames(d, [rec.points[:5], rec.points[5:9]], format="ply")
     assert (d / "frame_00001.ply").stat().st_mtime_ns == stamp   # nothing was written
-    write_frames(d, [rec.points[:5], rec.points[5:9]], format="ply", overwrite=True)
-    assert len(read(d / "frame_00001.ply")) == 4
-    assert sorted(os.listdir(d)) == ["frame_00000.ply", "frame_00001.ply"]   # no temporary files left
+    write_frames(d, [rec.points[:5]], format="ply", overwrite=True)
+    assert len(read(d / "frame_00000.ply")) == 5
+    # The new set replaces the old one whole: no frame of the earlier run is left beside it.
+    assert sorted(os.listdir(d)) == ["frame_00000.ply", MANIFEST]
+    assert sorted(os.listdir(tmp_path)) == ["in.pcd", "out"]   # no temporary files left
 
 
 def test_atomic_write_leaves_nothing_on_failure(tmp_path):
@@ -162,3 +164,18 @@ def test_iter_chunks_cover_the_file(tmp_path, rec):
         whole = read(tmp_path / name)
         np.testing.assert_array_equal(np.concatenate([p.points for p in parts]), whole.points)
         np.testing.assert_array_equal(np.concatenate([p.times for p in parts]), whole.times)
+
+
+def test_laz_output_is_compressed(tmp_path, rec):
+    # laspy picks compression by the file name; the temporary name must keep the .laz ending.
+    one = write_recording(tmp_path / "a.laz", rec)
+    frames = write_frames(tmp_path / "d", [rec.points[:100], rec.points[100:300]], format="laz")["frames"]
+    merged = write_frames(tmp_path / "all.laz", [rec.points[:100], rec.points[100:300]], one_file=True)["frames"]
+    for path in [one, *frames, *merged]:
+        with laspy.open(path) as f:
+            assert f.header.are_points_compressed, path
+    np.testing.assert_allclose(read(one).points, rec.points, atol=1e-4)
+    plain = write_recording(tmp_path / "a.las", rec)
+    with laspy.open(plain) as f:
+        assert not f.header.are_points_compressed
+    assert os.path.getsize(one) < 0.8 * os.path.getsize(plain)

@@ -4,9 +4,11 @@
 for all frames (with a ``frame`` field), plus the per-frame parameters and metrics beside
 them (``frames.csv`` and ``frames.json`` in the directory, or ``<name>.frames.csv/.json``
 next to the single file). ``write_recording`` writes one PointRecording (or columns) to one
-file. Every file is written atomically; every target is checked before the first is written,
-and an existing one is refused unless ``overwrite=True``; the files a recording was read from
-(``metadata["source"]``) and any ``protect`` paths are never written.
+file. Outputs are published as a set (``atomic.output_folder`` / ``output_files``): the
+directory appears whole, with its manifest, or not at all; an existing output is refused
+unless ``overwrite=True``, and a directory holding files we did not write is never replaced;
+the files a recording was read from (``metadata["source"]``) and any ``protect`` paths are
+never written.
 
 Columns: x, y, z (float64 m), t (float64 s) when times are known, time_ns (int64) where the
 recording has it (not in PLY, which has no 64-bit integers), reflectivity, tag, line
@@ -21,7 +23,7 @@ import os
 
 import numpy as np
 
-from .atomic import atomic_open, atomic_path, check_target
+from .atomic import atomic_open, atomic_path, check_target, output_files, output_folder
 from .recording import PointRecording
 
 FORMATS = {"pcd": ".pcd", "ply": ".ply", "las": ".las", "laz": ".laz", "csv": ".csv", "npz": ".npz"}
@@ -157,6 +159,29 @@ def _table_targets(base):
 def write_table(base, parameters: dict, metrics=None, *, extra=None, overwrite=False, protect=()):
     """``<base>.csv`` (one row a frame: the parameters and per-frame metrics) and ``<base>.json``
     (parameters, metrics and ``extra``). Columns must be equal-length 1-D arrays."""
+    params, per_frame, n = _table_columns(parameters, metrics)
+    csv_path, json_path = _table_targets(os.fspath(base))
+    with output_files([csv_path, json_path], overwrite, protect) as tmp:
+        _write_table_files(tmp, os.path.basename(os.fspath(base)), per_frame, n, params, metrics, extra)
+    return csv_path, json_path
+
+
+def _write_table_files(folder, name, per_frame, n, params, metrics, extra):
+    with open(os.path.join(folder, name + ".csv"), "w", newline="") as f:
+        names = list(per_frame)
+        f.write(",".join(names) + "\n")
+        for i in range(n):
+            cells = []
+            for k in names:
+                x = per_frame[k][i]
+                cells.append(repr(float(x)) if np.issubdtype(per_frame[k].dtype, np.floating) else str(x))
+            f.write(",".join(cells) + "\n")
+    doc = {"parameters": _jsonable(params), "metrics": _jsonable(metrics or {}), **_jsonable(extra or {})}
+    with open(os.path.join(folder, name + ".json"), "w") as f:
+        json.dump(doc, f, indent=1, allow_nan=False)
+
+
+def _table_columns(parameters, metrics):
     params = {k: np.asarray(v) for k, v in (parameters or {}).items()}
     lens = {k: v.shape for k, v in params.items()}
     if any(len(s) != 1 for s in lens.values()) or len({s[0] for s in lens.values()}) > 1:
@@ -167,22 +192,7 @@ def write_table(base, parameters: dict, metrics=None, *, extra=None, overwrite=F
         a = np.asarray(v)
         if a.ndim == 1 and a.shape[0] == n and n:
             per_frame[f"metric_{k}" if k in params else k] = a
-    csv_path, json_path = _table_targets(os.fspath(base))
-    for p in (csv_path, json_path):
-        check_target(p, overwrite, protect)
-    with atomic_open(csv_path, "w", overwrite, protect, newline="") as f:
-        names = list(per_frame)
-        f.write(",".join(names) + "\n")
-        for i in range(n):
-            cells = []
-            for k in names:
-                x = per_frame[k][i]
-                cells.append(repr(float(x)) if np.issubdtype(per_frame[k].dtype, np.floating) else str(x))
-            f.write(",".join(cells) + "\n")
-    doc = {"parameters": _jsonable(params), "metrics": _jsonable(metrics or {}), **_jsonable(extra or {})}
-    with atomic_open(json_path, "w", overwrite, protect) as f:
-        json.dump(doc, f, indent=1, allow_nan=False)
-    return csv_path, json_path
+    return params, per_frame, n
 
 
 def write_frames(out, frames, *, format=None, one_file=False, times=None, parameters=None, metrics=None,
@@ -220,26 +230,28 @@ def write_frames(out, frames, *, format=None, one_file=False, times=None, parame
         merged["frame"] = np.concatenate([np.full(len(c["points"]), i, np.int32) for c, i in zip(cols, index)]) \
             if cols else np.zeros(0, np.int32)
         base = os.path.splitext(out)[0] + ".frames"
+        names = [os.path.basename(out)]
+    else:
+        base = os.path.join(out, "frames")
+        names = [f"{prefix}_{i:05d}{FORMATS[fmt]}" for i in index]
+    with_table = parameters is not None or metrics is not None
+    if with_table:
+        params = {"frame_index": np.asarray(index), **{k: np.asarray(v) for k, v in (parameters or {}).items()}}
+        params, per_frame, n = _table_columns(params, metrics)
+        extra = {"format": fmt, "files": names, "points_per_frame": [len(c["points"]) for c in cols]}
+    if one_file:
+        tables = list(_table_targets(base)) if with_table else []
+        with output_files(tables + [out], overwrite, protect) as tmp:
+            _write_one(os.path.join(tmp, names[0]), merged, fmt, False, (), pcd_encoding, ply_binary)
+            if with_table:
+                _write_table_files(tmp, os.path.basename(base), per_frame, n, params, metrics, extra)
         targets = [out]
     else:
-        if os.path.exists(out) and not os.path.isdir(out):
-            raise NotADirectoryError(f"{out} exists and is not a directory")
-        base = os.path.join(out, "frames")
-        targets = [os.path.join(out, f"{prefix}_{i:05d}{FORMATS[fmt]}") for i in index]
-    tables = list(_table_targets(base)) if (parameters is not None or metrics is not None) else []
-    for t in targets + tables:
-        check_target(t, overwrite, protect)
-    if not one_file:
-        os.makedirs(out, exist_ok=True)
-    if one_file:
-        _write_one(out, merged, fmt, overwrite, protect, pcd_encoding, ply_binary)
-    else:
-        for t, c in zip(targets, cols):
-            _write_one(t, c, fmt, overwrite, protect, pcd_encoding, ply_binary)
-    table = None
-    if tables:
-        params = {"frame_index": np.asarray(index), **{k: np.asarray(v) for k, v in (parameters or {}).items()}}
-        table = write_table(base, params, metrics, overwrite=overwrite, protect=protect,
-                            extra={"format": fmt, "files": [os.path.basename(t) for t in targets],
-                                   "points_per_frame": [len(c["points"]) for c in cols]})
-    return {"frames": targets, "table": table}
+        with output_folder(out, overwrite, protect, kind="frames") as tmp:
+            for name, c in zip(names, cols):
+                _write_one(os.path.join(tmp, name), c, fmt, False, (), pcd_encoding, ply_binary)
+            if with_table:
+                _write_table_files(tmp, "frames", per_frame, n, params, metrics, extra)
+        targets = [os.path.join(out, name) for name in names]
+        tables = list(_table_targets(base)) if with_table else []
+    return {"frames": targets, "table": tuple(tables) if tables else None}

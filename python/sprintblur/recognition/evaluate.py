@@ -20,6 +20,7 @@ from typing import Mapping, Sequence
 import numpy as np
 import torch
 
+from .checkpoint import classes_of, load_into, safe_load, state_dict_of
 from .data import normalize_unit_sphere
 from .model import CLASSES, PointNet2SSG
 
@@ -28,16 +29,17 @@ _UP = {"x": (0, 1), "-x": (0, -1), "y": (1, 1), "-y": (1, -1), "z": (2, 1), "-z"
 
 
 def load_model(path: str | Path | None = None) -> tuple[PointNet2SSG, tuple]:
-    """(model in eval mode, class names) from a weights file (default: the shipped weights)."""
+    """(model in eval mode, class names) from a weights file (default: the shipped weights).
+
+    The file is read with ``torch.load(weights_only=True)``: one that holds anything but tensors
+    and plain data, is not a torch file, or whose weights do not fit the model is refused with a
+    ValueError, and nothing in it is run."""
     path = Path(path) if path is not None else WEIGHTS
-    if not path.is_file():
-        raise ValueError(f"weights file {str(path)!r} does not exist")
-    ck = torch.load(path, map_location="cpu", weights_only=False)
-    if not isinstance(ck, dict) or "model" not in ck:
-        raise ValueError(f"{path}: not a sprintblur PointNet++ weights file (no 'model' entry)")
-    classes = tuple(ck.get("classes", CLASSES))
+    ck = safe_load(path, "weights")
+    state = state_dict_of(ck, path, "weights file")
+    classes = classes_of(ck, path, CLASSES)
     model = PointNet2SSG(num_classes=len(classes))
-    model.load_state_dict(ck["model"])
+    load_into(model, state, path)
     model.eval()
     return model, classes
 

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -21,6 +20,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from .checkpoint import atomic_save, classes_of, load_into, plain, safe_load, state_dict_of
 from .data import CLASSES, augment, load_split
 from .model import PointNet2SSG
 
@@ -55,31 +55,6 @@ class TrainConfig:
             raise ValueError(f"precision must be 'fp32' or 'bf16', got {self.precision!r}")
         if self.num_points < 512:
             raise ValueError(f"num_points must be >= 512 (the first layer samples 512), got {self.num_points}")
-
-
-def _chmod_like_open(fd: int) -> None:
-    """mkstemp creates files 0600; give the result the mode open() would (0666 less umask)."""
-    umask = os.umask(0)
-    os.umask(umask)
-    os.fchmod(fd, 0o666 & ~umask)
-
-
-def atomic_save(obj, path: str | os.PathLike) -> None:
-    """torch.save to a temporary file in the same folder, then rename over the target."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    try:
-        _chmod_like_open(fd)
-        with os.fdopen(fd, "wb") as f:
-            torch.save(obj, f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 @torch.no_grad()
@@ -131,13 +106,19 @@ def train(config: TrainConfig, log=print) -> dict:
     start_epoch, history, best = 0, [], {"overall": -1.0, "epoch": -1}
     last = out / "last.pt"
     if last.exists():
-        ck = torch.load(last, map_location="cpu", weights_only=False)
-        model.load_state_dict(ck["model"])
-        opt.load_state_dict(ck["optimizer"])
-        sched.load_state_dict(ck["scheduler"])
-        torch.set_rng_state(ck["torch_rng"])
-        start_epoch, history, best = ck["epoch"] + 1, ck["history"], ck["best"]
-        log(f"resumed from {last} after epoch {ck['epoch'] + 1}")
+        ck = safe_load(last, "checkpoint")
+        try:
+            load_into(model, state_dict_of(ck, last), last, "checkpoint's weights")
+            opt.load_state_dict(ck["optimizer"])
+            sched.load_state_dict(ck["scheduler"])
+            torch.set_rng_state(ck["torch_rng"])
+            start_epoch, history, best = int(ck["epoch"]) + 1, list(ck["history"]), dict(ck["best"])
+        except (KeyError, TypeError, ValueError, RuntimeError) as e:
+            if isinstance(e, ValueError) and str(e).startswith(str(last)):
+                raise
+            raise ValueError(f"{last}: not a resumable sprintblur checkpoint ({type(e).__name__}: "
+                             f"{str(e).splitlines()[0][:200] if str(e) else ''}); move it away to start afresh") from None
+        log(f"resumed from {last} after epoch {start_epoch}")
     t_start = time.time()
     for epoch in range(start_epoch, config.epochs):
         rng = _rng_for(config.seed, epoch)
@@ -175,11 +156,12 @@ def train(config: TrainConfig, log=print) -> dict:
             f.write(json.dumps(entry) + "\n")
         if rep["overall"] > best["overall"]:
             best = {"overall": rep["overall"], "epoch": epoch + 1, "per_class": rep["per_class"]}
-            atomic_save({"model": model.state_dict(), "classes": list(config.classes), "epoch": epoch + 1,
-                         "test": rep, "config": asdict(config)}, out / "best.pt")
-        atomic_save({"model": model.state_dict(), "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
-                     "torch_rng": torch.get_rng_state(), "epoch": epoch, "history": history, "best": best,
-                     "config": asdict(config)}, last)
+            atomic_save(plain({"model": model.state_dict(), "classes": list(config.classes), "epoch": epoch + 1,
+                               "test": rep, "config": asdict(config)}), out / "best.pt")
+        # Plain types only, so that resuming can load with weights_only=True.
+        atomic_save(plain({"model": model.state_dict(), "optimizer": opt.state_dict(),
+                           "scheduler": sched.state_dict(), "torch_rng": torch.get_rng_state(), "epoch": epoch,
+                           "history": history, "best": best, "config": asdict(config)}), last)
         per = " ".join(f"{c} {a:.3f}" for c, a in rep["per_class"].items())
         log(f"epoch {epoch + 1}/{config.epochs} lr {lr:.2e} loss {entry['train_loss']:.4f} "
             f"train acc {entry['train_acc']:.4f} test acc {rep['overall']:.4f} ({per}) "
@@ -193,20 +175,25 @@ def train(config: TrainConfig, log=print) -> dict:
 def export_weights(checkpoint: str | os.PathLike, dest: str | os.PathLike) -> dict:
     """Write the inference part of a best.pt / last.pt checkpoint (weights, classes, epoch and
     test accuracy) to dest, atomically. Returns what was written, less the weights."""
-    ck = torch.load(checkpoint, map_location="cpu", weights_only=False)
-    if "model" not in ck:
-        raise ValueError(f"{checkpoint}: no model weights in the checkpoint")
+    ck = safe_load(checkpoint, "checkpoint")
+    state = state_dict_of(ck, checkpoint)
     cfg = ck.get("config", {})
-    if "history" in ck:  # last.pt: the epoch counts from 0 there, the scores are in the history
-        h = ck["history"][-1]
-        epoch = h["epoch"]
-        test = {"overall": h["test_acc"], "class_mean": h["test_class_mean"], "per_class": h["test_per_class"]}
-    else:
-        epoch, test = ck.get("epoch"), ck.get("test")
-    meta = {"arch": "pointnet2_ssg", "classes": list(ck.get("classes", cfg.get("classes", CLASSES))),
-            "epoch": epoch, "test": test,
+    if not isinstance(cfg, dict):
+        raise ValueError(f"{checkpoint}: the checkpoint's 'config' is not a dict")
+    classes = classes_of(ck, checkpoint, cfg.get("classes", CLASSES))
+    load_into(PointNet2SSG(num_classes=len(classes)), state, checkpoint, "checkpoint's weights")
+    try:
+        if "history" in ck:  # last.pt: the epoch counts from 0 there, the scores are in the history
+            h = ck["history"][-1]
+            epoch = h["epoch"]
+            test = {"overall": h["test_acc"], "class_mean": h["test_class_mean"], "per_class": h["test_per_class"]}
+        else:
+            epoch, test = ck.get("epoch"), ck.get("test")
+    except (KeyError, TypeError, IndexError) as e:
+        raise ValueError(f"{checkpoint}: the checkpoint's history is damaged ({type(e).__name__}: {e})") from None
+    meta = {"arch": "pointnet2_ssg", "classes": list(classes), "epoch": epoch, "test": test,
             "config": {k: v for k, v in cfg.items() if k not in ("data", "out")}}
-    atomic_save({"model": {k: v.detach().clone() for k, v in ck["model"].items()}, **meta}, dest)
+    atomic_save(plain({"model": {k: v.detach().clone() for k, v in state.items()}, **meta}), dest)
     return meta
 
 
