@@ -6,14 +6,16 @@
 #include "sprintblur/clustering.hpp"
 
 namespace py = pybind11;
-using sprintblur::bindings::PointsArray;
-using sprintblur::bindings::view_points;
+using namespace sprintblur::bindings;
 
 void bind_clustering(py::module_& m) {
   m.def(
       "euclidean_clusters",
-      [](const PointsArray& points, double tolerance, std::size_t min_size) {
+      [](const py::object& points_obj, const py::object& tolerance_obj, const py::object& min_size_obj) {
+        const PointsArray points = points_arg(points_obj, "points");
         sprintblur::CloudView cloud = view_points(points);
+        const double tolerance = real_arg(tolerance_obj, "tolerance");
+        const auto min_size = static_cast<std::size_t>(int_arg(min_size_obj, "min_size", 0, LLONG_MAX));
         std::vector<std::int32_t> labels;
         {
           py::gil_scoped_release release;

@@ -1,6 +1,8 @@
 // Bindings of the neighbour index, statistical outlier removal and the centroid correction.
 // Heavy work runs without the GIL; outputs are allocated before it is released.
 #include <algorithm>
+#include <climits>
+#include <cmath>
 #include <cstdint>
 #include <memory>
 #include <numeric>
@@ -20,21 +22,29 @@
 
 namespace py = pybind11;
 using namespace sprintblur;
+using sprintblur::bindings::int_arg;
+using sprintblur::bindings::points_arg;
 using sprintblur::bindings::PointsArray;
+using sprintblur::bindings::real_arg;
+using sprintblur::bindings::threads_arg;
 using sprintblur::bindings::view_points;
 
 namespace {
 
-SorDefinition parse_definition(const std::string& name) {
-  if (name == "pcl") return SorDefinition::Pcl;
-  if (name == "open3d") return SorDefinition::Open3d;
-  throw py::value_error("definition must be 'pcl' or 'open3d', got '" + name + "'");
+SorDefinition parse_definition(const py::object& obj) {
+  if (py::isinstance<py::str>(obj)) {
+    const std::string name = obj.cast<std::string>();
+    if (name == "pcl") return SorDefinition::Pcl;
+    if (name == "open3d") return SorDefinition::Open3d;
+  }
+  throw py::value_error("definition must be 'pcl' or 'open3d', got " + bindings::short_repr(obj));
 }
 
 // A kd-tree that owns a copy of its points, for use from Python.
 class PyNeighborIndex {
  public:
-  explicit PyNeighborIndex(const PointsArray& points) {
+  explicit PyNeighborIndex(const py::object& points_obj) {
+    const PointsArray points = points_arg(points_obj, "points");
     CloudView v = view_points(points);
     data_.assign(v.data, v.data + 3 * v.size);
     py::gil_scoped_release release;
@@ -42,11 +52,11 @@ class PyNeighborIndex {
   }
   std::size_t size() const { return index_->size(); }
 
-  py::tuple knn(const PointsArray& queries, int k) const {
+  py::tuple knn(const py::object& queries_obj, const py::object& k_obj) const {
+    const PointsArray queries = points_arg(queries_obj, "queries");
     CloudView q = view_points(queries, "queries");
-    if (k < 1 || static_cast<std::size_t>(k) > size())
-      throw py::value_error("k must be in [1, " + std::to_string(size()) + "], got " + std::to_string(k));
-    const std::size_t kk = static_cast<std::size_t>(k);
+    if (size() == 0) throw py::value_error("the index is empty: no neighbours to find");
+    const std::size_t kk = static_cast<std::size_t>(int_arg(k_obj, "k", 1, static_cast<long long>(size())));
     py::array_t<std::int64_t> idx({q.size, kk});
     py::array_t<double> dist({q.size, kk});
     std::int64_t* pi = idx.mutable_data();
@@ -65,9 +75,11 @@ class PyNeighborIndex {
     return py::make_tuple(idx, dist);
   }
 
-  py::array_t<std::int64_t> radius(const PointsArray& query, double r) const {
-    CloudView q = view_point(query);
-    if (std::isnan(r) || r < 0) throw py::value_error("r must be >= 0, got " + std::to_string(r));
+  py::array_t<std::int64_t> radius(const py::object& query_obj, const py::object& r_obj) const {
+    const PointsArray query = points_arg(query_obj, "query");
+    CloudView q = view_point(query, "query");
+    const double r = real_arg(r_obj, "r");
+    check_radius(r, "r", true);
     std::vector<std::pair<std::size_t, double>> hits;
     {
       py::gil_scoped_release release;
@@ -80,8 +92,9 @@ class PyNeighborIndex {
     return py::array_t<std::int64_t>(out.size(), out.data());
   }
 
-  py::array_t<std::int64_t> box(const PointsArray& lo, const PointsArray& hi) const {
-    CloudView l = view_point(lo), h = view_point(hi);
+  py::array_t<std::int64_t> box(const py::object& lo_obj, const py::object& hi_obj) const {
+    const PointsArray lo = points_arg(lo_obj, "lo"), hi = points_arg(hi_obj, "hi");
+    CloudView l = view_point(lo, "lo", true), h = view_point(hi, "hi", true);
     std::vector<std::int64_t> out;
     {
       py::gil_scoped_release release;
@@ -93,9 +106,17 @@ class PyNeighborIndex {
   }
 
  private:
-  static CloudView view_point(const PointsArray& a) {
-    if (a.size() != 3) throw py::value_error("a query point must have 3 coordinates");
-    return CloudView{a.data(), 1};
+  // One point; box bounds may be infinite (an open side) but never NaN.
+  static CloudView view_point(const PointsArray& a, const std::string& name, bool bound = false) {
+    if (a.size() != 3) throw py::value_error(name + " must have 3 coordinates, got " + std::to_string(a.size()));
+    const double* p = a.data();
+    if (bound) {
+      for (int i = 0; i < 3; ++i)
+        if (std::isnan(p[i])) throw py::value_error(name + " contains NaN");
+    } else {
+      check_coordinates(p, 1, name);
+    }
+    return CloudView{p, 1};
   }
   std::vector<double> data_;
   std::unique_ptr<NeighborIndex> index_;
@@ -116,10 +137,17 @@ void run_sor(CloudView cloud, int k, double std_ratio, SorDefinition def, int th
   threshold = r.threshold;
 }
 
-py::tuple sor_single(const PointsArray& points, int k, double std_ratio, const std::string& definition,
-                     int threads) {
+// SOR's k as an int; the core checks it against the cloud's size.
+int sor_k(const py::object& k) { return static_cast<int>(int_arg(k, "k", 1, INT_MAX - 1)); }
+
+py::tuple sor_single(const py::object& points_obj, const py::object& k_obj, const py::object& ratio_obj,
+                     const py::object& definition, const py::object& threads_obj) {
   const SorDefinition def = parse_definition(definition);
+  const PointsArray points = points_arg(points_obj, "points");
   CloudView cloud = view_points(points);
+  const int k = sor_k(k_obj);
+  const double std_ratio = real_arg(ratio_obj, "std_ratio");
+  const int threads = threads_arg(threads_obj);
   py::array_t<bool> keep(cloud.size);
   py::array_t<double> mean(cloud.size);
   double threshold = 0.0;
@@ -130,14 +158,39 @@ py::tuple sor_single(const PointsArray& points, int k, double std_ratio, const s
   return py::make_tuple(keep, mean, threshold);
 }
 
-py::list sor_batch(const std::vector<PointsArray>& frames, int k, double std_ratio,
-                   const std::string& definition, int threads) {
+// Each item of a sequence of frames as a float64 array.
+std::vector<PointsArray> frames_arg(const py::object& obj) {
+  if (!py::isinstance<py::sequence>(obj) || py::isinstance<py::str>(obj))
+    throw py::value_error("frames must be a sequence of (N, 3) arrays, got " + bindings::short_repr(obj));
+  std::vector<PointsArray> out;
+  const py::sequence seq = py::reinterpret_borrow<py::sequence>(obj);
+  for (std::size_t f = 0; f < seq.size(); ++f) out.push_back(points_arg(seq[f], "frame " + std::to_string(f)));
+  return out;
+}
+
+// One real per frame.
+std::vector<double> per_frame_arg(const py::object& obj, const char* name) {
+  if (!py::isinstance<py::sequence>(obj) || py::isinstance<py::str>(obj))
+    throw py::value_error(std::string(name) + " must be a sequence of numbers, got " + bindings::short_repr(obj));
+  std::vector<double> out;
+  const py::sequence seq = py::reinterpret_borrow<py::sequence>(obj);
+  for (std::size_t f = 0; f < seq.size(); ++f)
+    out.push_back(real_arg(seq[f], std::string(name) + "[" + std::to_string(f) + "]"));
+  return out;
+}
+
+py::list sor_batch(const py::object& frames_obj, const py::object& k_obj, const py::object& ratio_obj,
+                   const py::object& definition, const py::object& threads_obj) {
   const SorDefinition def = parse_definition(definition);
+  const std::vector<PointsArray> frames = frames_arg(frames_obj);
+  const int k = sor_k(k_obj);
+  const double std_ratio = real_arg(ratio_obj, "std_ratio");
+  const int threads = threads_arg(threads_obj);
   std::vector<CloudView> views;
   std::vector<py::array_t<bool>> keeps;
   std::vector<py::array_t<double>> means;
   for (std::size_t f = 0; f < frames.size(); ++f) {
-    views.push_back(view_points(frames[f], ("frame " + std::to_string(f)).c_str()));
+    views.push_back(view_points(frames[f], "frame " + std::to_string(f)));
     keeps.emplace_back(views.back().size);
     means.emplace_back(views.back().size);
   }
@@ -165,9 +218,12 @@ py::list sor_batch(const std::vector<PointsArray>& frames, int k, double std_rat
   return out;
 }
 
-py::tuple correct_single(const PointsArray& points, double r_t, double y_t, double z_t, int threads) {
+py::tuple correct_single(const py::object& points_obj, const py::object& r_t, const py::object& y_t,
+                         const py::object& z_t, const py::object& threads_obj) {
+  const PointsArray points = points_arg(points_obj, "points");
   CloudView cloud = view_points(points);
-  const CorrectionRegion region{r_t, y_t, z_t};
+  const CorrectionRegion region{real_arg(r_t, "r_t"), real_arg(y_t, "y_t"), real_arg(z_t, "z_t")};
+  const int threads = threads_arg(threads_obj);
   validate_region(region);
   py::array_t<double> out({cloud.size, std::size_t{3}});
   py::array_t<std::uint32_t> counts(cloud.size);
@@ -180,8 +236,12 @@ py::tuple correct_single(const PointsArray& points, double r_t, double y_t, doub
   return py::make_tuple(out, counts);
 }
 
-py::list correct_batch(const std::vector<PointsArray>& frames, const std::vector<double>& r_t,
-                       const std::vector<double>& y_t, const std::vector<double>& z_t, int threads) {
+py::list correct_batch(const py::object& frames_obj, const py::object& r_obj, const py::object& y_obj,
+                       const py::object& z_obj, const py::object& threads_obj) {
+  const std::vector<PointsArray> frames = frames_arg(frames_obj);
+  const std::vector<double> r_t = per_frame_arg(r_obj, "r_t"), y_t = per_frame_arg(y_obj, "y_t"),
+                            z_t = per_frame_arg(z_obj, "z_t");
+  const int threads = threads_arg(threads_obj);
   const std::size_t nf = frames.size();
   if (r_t.size() != nf || y_t.size() != nf || z_t.size() != nf)
     throw py::value_error("r_t, y_t and z_t need one value per frame (" + std::to_string(nf) + ")");
@@ -190,7 +250,7 @@ py::list correct_batch(const std::vector<PointsArray>& frames, const std::vector
   std::vector<py::array_t<double>> outs;
   std::vector<py::array_t<std::uint32_t>> counts;
   for (std::size_t f = 0; f < nf; ++f) {
-    views.push_back(view_points(frames[f], ("frame " + std::to_string(f)).c_str()));
+    views.push_back(view_points(frames[f], "frame " + std::to_string(f)));
     regions.push_back({r_t[f], y_t[f], z_t[f]});
     try {
       validate_region(regions.back());
@@ -219,9 +279,15 @@ py::list correct_batch(const std::vector<PointsArray>& frames, const std::vector
   return result;
 }
 
-py::array_t<bool> pcl_sor(const PointsArray& points, int k, double std_ratio) {
+py::array_t<bool> pcl_sor(const py::object& points_obj, const py::object& k_obj, const py::object& ratio_obj) {
+  const PointsArray points = points_arg(points_obj, "points");
   CloudView cloud = view_points(points);
-  if (k < 1) throw py::value_error("k must be at least 1");
+  const int k = sor_k(k_obj);
+  const double std_ratio = real_arg(ratio_obj, "std_ratio");
+  if (!std::isfinite(std_ratio)) throw py::value_error("std_ratio must be finite");
+  if (cloud.size < static_cast<std::size_t>(k) + 1)
+    throw py::value_error("k = " + std::to_string(k) + " needs at least " + std::to_string(k + 1) +
+                          " points, the cloud has " + std::to_string(cloud.size));
   std::vector<std::uint8_t> mask;
   {
     py::gil_scoped_release release;
@@ -245,7 +311,7 @@ void bind_filters(py::module_& m) {
 
   py::class_<PyNeighborIndex>(m, "NeighborIndex",
                               "kd-tree (nanoflann) over a copy of an (N, 3) array")
-      .def(py::init<const PointsArray&>(), py::arg("points"))
+      .def(py::init<const py::object&>(), py::arg("points"))
       .def("__len__", &PyNeighborIndex::size)
       .def("knn", &PyNeighborIndex::knn, py::arg("queries"), py::arg("k"),
            "k nearest points of each query: (indices (M, k), distances (M, k)), nearest first")

@@ -6,6 +6,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "sprintblur/limits.hpp"
 #include "sprintblur/neighbor_index.hpp"
 
 namespace sprintblur {
@@ -33,8 +34,8 @@ struct DisjointSets {
 }  // namespace
 
 std::vector<std::int32_t> euclidean_clusters(CloudView cloud, double tolerance, std::size_t min_size) {
-  if (!(std::isfinite(tolerance) && tolerance > 0.0))
-    throw std::invalid_argument("cluster tolerance must be finite and > 0, got " + std::to_string(tolerance));
+  check_radius(tolerance, "cluster tolerance", false);
+  if (tolerance == 0.0) throw std::invalid_argument("cluster tolerance must be > 0, got 0");
   const std::size_t n = cloud.size;
   std::vector<std::int32_t> labels(n, -1);
   if (n == 0) return labels;

@@ -5,24 +5,21 @@
 #include <stdexcept>
 #include <string>
 
+#include "sprintblur/limits.hpp"
 #include "sprintblur/parallel.hpp"
 
 namespace sprintblur {
 
 void validate_region(const CorrectionRegion& region) {
-  auto check = [](double v, const char* name) {
-    if (std::isnan(v) || v < 0.0)
-      throw std::invalid_argument(std::string(name) + " must be >= 0 (inf allowed), got " +
-                                  std::to_string(v));
-  };
-  check(region.radius, "r_t");
-  check(region.y_limit, "y_t");
-  check(region.z_limit, "z_t");
+  check_radius(region.radius, "r_t", true);
+  check_radius(region.y_limit, "y_t", true);
+  check_radius(region.z_limit, "z_t", true);
 }
 
 void constrained_centroid(CloudView cloud, const CorrectionRegion& region, double* out,
                           std::uint32_t* neighbour_counts, int threads) {
   validate_region(region);
+  check_threads(threads);
   if (cloud.size == 0) return;
   const double r2 = region.radius * region.radius;
   // The region lies inside the box x +- r, y +- min(r, y_t), z +- min(r, z_t): query that box,
@@ -31,7 +28,10 @@ void constrained_centroid(CloudView cloud, const CorrectionRegion& region, doubl
                           std::min(region.radius, region.z_limit)};
   // Scale the tree so the box is a cube (axes with a zero or unbounded extent stay as they are).
   double scale[3];
-  for (int a = 0; a < 3; ++a) scale[a] = (std::isfinite(half[a]) && half[a] > 0.0) ? 1.0 / half[a] : 1.0;
+  // Extents below 1e-200 m are scaled as if they were 1e-200 m: 1 / half would overflow (or
+  // push coordinates of 1e7 m past double's range), and any positive scale gives the same result.
+  for (int a = 0; a < 3; ++a)
+    scale[a] = (std::isfinite(half[a]) && half[a] > 0.0) ? 1.0 / std::max(half[a], 1e-200) : 1.0;
   const NeighborIndex index(cloud, scale);
   const std::vector<std::size_t>& order = index.leaf_order();
   parallel_for(cloud.size, threads, 2048, [&](std::size_t begin, std::size_t end) {

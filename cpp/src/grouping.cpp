@@ -6,6 +6,7 @@
 #include <vector>
 #include <cmath>
 
+#include "sprintblur/limits.hpp"
 #include "sprintblur/parallel.hpp"
 
 namespace sprintblur {
@@ -33,6 +34,8 @@ void farthest_point_sample(const float* xyz, std::size_t batch, std::size_t n, s
       if (start[b] < 0 || static_cast<std::size_t>(start[b]) >= n)
         throw std::invalid_argument("farthest_point_sample: start index " + std::to_string(start[b]) +
                                     " out of range [0, " + std::to_string(n) + ")");
+  check_threads(threads);
+  check_coordinates(xyz, batch * n, "farthest_point_sample: xyz");
   if (m == 0) return;
   parallel_for(batch, threads, 1, [&](std::size_t b0, std::size_t b1) {
     std::vector<float> best(n);
@@ -66,8 +69,10 @@ void ball_query(const float* xyz, std::size_t batch, std::size_t n, const float*
                 std::size_t m, float radius, std::size_t k, std::int64_t* out, int threads) {
   if (n == 0) throw std::invalid_argument("ball_query: the clouds are empty");
   if (k == 0) throw std::invalid_argument("ball_query: k must be >= 1");
-  if (!std::isfinite(radius) || radius < 0.0f)
-    throw std::invalid_argument("ball_query: radius must be finite and >= 0, got " + std::to_string(radius));
+  check_radius(radius, "ball_query: radius", false);
+  check_threads(threads);
+  check_coordinates(xyz, batch * n, "ball_query: xyz");
+  check_coordinates(centers, batch * m, "ball_query: centers");
   const float r2 = radius * radius;
   parallel_for(batch, threads, 1, [&](std::size_t b0, std::size_t b1) {
     for (std::size_t b = b0; b < b1; ++b) {

@@ -6,6 +6,8 @@
 #include <string>
 #include <stdexcept>
 
+#include "sprintblur/limits.hpp"
+
 namespace sprintblur {
 
 namespace {
@@ -16,6 +18,7 @@ NeighborIndex::NeighborIndex(CloudView cloud, std::size_t leaf_size) : NeighborI
 
 NeighborIndex::NeighborIndex(CloudView cloud, const double scale[3], std::size_t leaf_size)
     : cloud_(cloud), adaptor_{cloud.data, cloud.size} {
+  check_coordinates(cloud.data, cloud.size, "points");
   for (int a = 0; a < 3; ++a) {
     if (!(std::isfinite(scale[a]) && scale[a] > 0.0))
       throw std::invalid_argument("index scale factors must be finite and > 0");
@@ -26,7 +29,12 @@ NeighborIndex::NeighborIndex(CloudView cloud, const double scale[3], std::size_t
   if (scaled_) {
     scaled_copy_.resize(3 * cloud_.size);
     for (std::size_t i = 0; i < cloud_.size; ++i)
-      for (int a = 0; a < 3; ++a) scaled_copy_[3 * i + a] = cloud_.coord(i, a) * scale_[a];
+      for (int a = 0; a < 3; ++a) {
+        const double v = cloud_.coord(i, a) * scale_[a];
+        // The tree is built on these: an overflow would put the point outside every cell.
+        if (!std::isfinite(v)) throw std::invalid_argument("index scale factor times a coordinate overflows");
+        scaled_copy_[3 * i + a] = v;
+      }
     adaptor_.data = scaled_copy_.data();
   }  // queries on an empty index find nothing
   tree_ = std::make_unique<Tree>(3, adaptor_, nanoflann::KDTreeSingleIndexAdaptorParams(leaf_size));
@@ -109,6 +117,7 @@ std::size_t NeighborIndex::knn(const double* q, std::size_t k, std::size_t* indi
                                double* sq_dists) const {
   require_unscaled("knn");
   if (!tree_ || k == 0) return 0;
+  check_coordinates(q, 1, "query");
   KnnResult res{std::min(k, cloud_.size), 0, indices, sq_dists};
   double gaps[3] = {0.0, 0.0, 0.0};
   knn_search(SPRINTBLUR_NF_ROOT(*tree_), q, 0.0, gaps, packed_.data(), order_.data(), res);
@@ -118,6 +127,8 @@ std::size_t NeighborIndex::knn(const double* q, std::size_t k, std::size_t* indi
 void NeighborIndex::radius(const double* q, double r,
                            std::vector<std::pair<std::size_t, double>>& out) const {
   require_unscaled("radius");
+  check_radius(r, "search radius", true);
+  check_coordinates(q, 1, "query");
   out.clear();
   if (!tree_) return;
   nanoflann::SearchParams params;

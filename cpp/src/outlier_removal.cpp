@@ -4,6 +4,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "sprintblur/limits.hpp"
 #include "sprintblur/parallel.hpp"
 
 namespace sprintblur {
@@ -38,6 +39,7 @@ SorResult statistical_outlier_removal(const NeighborIndex& index, int k, double 
   if (!std::isfinite(std_ratio))
     throw std::invalid_argument("std_ratio must be finite, got " + std::to_string(std_ratio));
   if (k < 1) throw std::invalid_argument("k must be at least 1, got " + std::to_string(k));
+  check_threads(threads);
   if (n == 0) return result;
   const std::size_t kk = static_cast<std::size_t>(k);
 

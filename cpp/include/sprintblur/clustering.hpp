@@ -10,6 +10,8 @@ namespace sprintblur {
 
 // Returns a label per point: clusters numbered 0, 1, ... by decreasing size (ties: by the
 // smallest point index), -1 for points in clusters smaller than `min_size`.
+// tolerance: > 0 and <= kRadiusLimit; coordinates as in sprintblur/limits.hpp (else
+// std::invalid_argument).
 std::vector<std::int32_t> euclidean_clusters(CloudView cloud, double tolerance, std::size_t min_size);
 
 }  // namespace sprintblur

@@ -13,17 +13,19 @@
 namespace sprintblur {
 
 struct CorrectionRegion {
-  double radius = 0.0;   // r_t, metres, >= 0 (may be +inf)
-  double y_limit = 0.0;  // y_t, metres, >= 0 (may be +inf)
-  double z_limit = 0.0;  // z_t, metres, >= 0 (may be +inf)
+  double radius = 0.0;   // r_t, metres, 0..1e7 or +inf
+  double y_limit = 0.0;  // y_t, metres, 0..1e7 or +inf
+  double z_limit = 0.0;  // z_t, metres, 0..1e7 or +inf
 };
 
-// Throws std::invalid_argument for a negative or NaN radius or limit.
+// Throws std::invalid_argument for a negative or NaN radius or limit, or a finite one above
+// kRadiusLimit (sprintblur/limits.hpp); +inf is allowed.
 void validate_region(const CorrectionRegion& region);
 
 // Writes the corrected cloud (cloud.size x 3, row-major) to `out`, which must not alias the
 // input. If `neighbour_counts` is given, it receives n for every point (>= 1, itself included).
-// Builds its own kd-tree, shaped to the region's bounding box.
+// Builds its own kd-tree, shaped to the region's bounding box. Coordinates outside the range of
+// sprintblur/limits.hpp are refused (std::invalid_argument).
 void constrained_centroid(CloudView cloud, const CorrectionRegion& region, double* out,
                           std::uint32_t* neighbour_counts = nullptr, int threads = 1);
 

@@ -10,7 +10,8 @@ namespace sprintblur {
 // Farthest-point sampling: for each of the `batch` clouds of `n` points, picks `m` indices.
 // The first pick is `start[b]` (or 0 when start is null); each next pick is the point whose
 // squared distance to the picked set is largest (the lowest index wins a tie).
-// out: (batch, m). Throws std::invalid_argument when m > n, n == 0 or a start is out of range.
+// out: (batch, m). Throws std::invalid_argument when m > n, n == 0, a start is out of range or
+// a coordinate is outside the range of sprintblur/limits.hpp.
 void farthest_point_sample(const float* xyz, std::size_t batch, std::size_t n, std::size_t m,
                            const std::int64_t* start, std::int64_t* out, int threads = 0);
 
@@ -18,7 +19,8 @@ void farthest_point_sample(const float* xyz, std::size_t batch, std::size_t n, s
 // index order) whose squared distance to the centre is <= radius^2. When fewer than k lie in
 // the ball, the remaining slots repeat the first one found; when none lies in it, the nearest
 // point fills every slot. out: (batch, m, k). Throws std::invalid_argument for k == 0,
-// n == 0 or a radius that is negative or not finite.
+// n == 0, a radius that is negative, not finite or above kRadiusLimit, or a coordinate outside
+// the range of sprintblur/limits.hpp.
 void ball_query(const float* xyz, std::size_t batch, std::size_t n, const float* centers,
                 std::size_t m, float radius, std::size_t k, std::int64_t* out, int threads = 0);
 

@@ -21,6 +21,7 @@ namespace sprintblur {
 
 class NeighborIndex {
  public:
+  // Throws std::invalid_argument for coordinates outside the range of sprintblur/limits.hpp.
   explicit NeighborIndex(CloudView cloud, std::size_t leaf_size = 16);
   // `scale` must hold three finite positive factors.
   NeighborIndex(CloudView cloud, const double scale[3], std::size_t leaf_size = 16);
@@ -36,10 +37,12 @@ class NeighborIndex {
   const std::vector<std::size_t>& leaf_order() const { return order_; }
 
   // The k nearest points of q, nearest first (a point of the cloud finds itself at distance 0).
-  // Writes up to k indices and squared distances; returns how many were written.
+  // Writes up to k indices and squared distances; returns how many were written. q must lie in
+  // the accepted coordinate range.
   std::size_t knn(const double* q, std::size_t k, std::size_t* indices, double* sq_dists) const;
 
   // All points with squared distance <= r * r, as (index, squared distance), unsorted.
+  // r: >= 0 and <= kRadiusLimit, or inf.
   void radius(const double* q, double r, std::vector<std::pair<std::size_t, double>>& out) const;
 
   // Calls visit(i, p) for every point i (p: its coordinates) with lo[a] <= p[a] <= hi[a] on

@@ -8,9 +8,13 @@
 #include <thread>
 #include <vector>
 
+#include "sprintblur/limits.hpp"
+
 namespace sprintblur {
 
+// 0 means every core; negative or absurdly large counts are refused (std::invalid_argument).
 inline int resolve_threads(int threads) {
+  check_threads(threads);
   if (threads > 0) return threads;
   unsigned hw = std::thread::hardware_concurrency();
   return hw == 0 ? 1 : static_cast<int>(hw);
