@@ -185,7 +185,8 @@ def folder_state(path) -> tuple:
     return "ours", ""
 
 
-def _check_folder_target(path, overwrite, protect) -> str:
+def check_output_folder(path, overwrite: bool = False, protect=()) -> str:
+    """Refuse a folder target that may not be replaced (see ``output_folder``); its absolute path."""
     path = os.path.abspath(os.fspath(path))
     for p in protect:
         p = os.path.abspath(os.fspath(p))
@@ -241,7 +242,7 @@ def output_folder(path, overwrite: bool = False, protect=(), kind: str = "output
     a folder holding anything else is refused (ValueError), as is one holding a ``protect``
     path. The old set is replaced in one step (an atomic exchange where the system has it), so
     it is never mixed with the new one."""
-    path = _check_folder_target(path, overwrite, protect)
+    path = check_output_folder(path, overwrite, protect)
     parent = os.path.dirname(path)
     os.makedirs(parent, exist_ok=True)
     clean_leftovers(path)
@@ -250,7 +251,7 @@ def output_folder(path, overwrite: bool = False, protect=(), kind: str = "output
         yield tmp
         write_manifest(tmp, kind, manifest)
         os.chmod(tmp, _dir_mode())
-        _check_folder_target(path, overwrite, protect)   # again: it may have changed meanwhile
+        check_output_folder(path, overwrite, protect)   # again: it may have changed meanwhile
         if os.path.isdir(path) and folder_state(path)[0] == "ours":
             if not _exchange(tmp, path):
                 old = tempfile.mkdtemp(prefix=_tmp_prefix(path, ".sprintblur-old-"), dir=parent)

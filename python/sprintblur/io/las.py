@@ -9,12 +9,28 @@ backend (``pip install lazrs``).
 from __future__ import annotations
 
 import os
+import struct
 
 import numpy as np
 
+from . import options
+from .limits import resolve
 from .recording import PointRecording
 
 MAX_POINTS = 1 << 36
+
+
+def _errors(laspy):
+    """What laspy and its LAZ backend raise on a damaged file (header values it trusts, a broken
+    LAZ stream); translated into ValueError at this module's boundary."""
+    errs = [laspy.errors.LaspyException, OverflowError, ZeroDivisionError, MemoryError, struct.error, EOFError,
+            OSError, IndexError, KeyError, UnicodeDecodeError, TypeError]
+    try:
+        import lazrs
+        errs.append(lazrs.LazrsError)
+    except ImportError:  # pragma: no cover - LAZ support is optional
+        pass
+    return tuple(errs)
 
 
 def _laspy():
@@ -89,12 +105,57 @@ def check_header(path):
         evlr_start, n_evlrs = struct.unpack_from("<QI", head, 235)
         if n_evlrs and (evlr_start > size or n_evlrs * 60 > size - evlr_start):
             raise ValueError(f"{path}: absurd LAS EVLR count {n_evlrs} at byte {evlr_start} ({size} bytes)")
+        # Each EVLR announces its length (u64); laspy reads that many bytes at once.
+        pos = evlr_start
+        with open(path, "rb") as f:
+            for i in range(n_evlrs if evlr_start else 0):
+                f.seek(pos + 2 + 16 + 2)
+                word = f.read(8)
+                if len(word) < 8:
+                    raise ValueError(f"{path}: LAS EVLR {i} header truncated at byte {pos}")
+                length = struct.unpack("<Q", word)[0]
+                if pos + 60 + length > size:
+                    raise ValueError(f"{path}: LAS EVLR {i} at byte {pos} announces {length} bytes, past the end "
+                                     f"of the file ({size} bytes)")
+                pos += 60 + length
+    # The VLRs' lengths (u16 each) must fit between the header and the points.
+    pos = header_size
+    with open(path, "rb") as f:
+        for i in range(n_vlrs):
+            f.seek(pos + 2 + 16 + 2)
+            word = f.read(2)
+            if len(word) < 2:
+                raise ValueError(f"{path}: LAS VLR {i} header truncated at byte {pos}")
+            pos += 54 + struct.unpack("<H", word)[0]
+            if pos > point_offset:
+                raise ValueError(f"{path}: LAS VLR {i} runs past the point data offset {point_offset}")
 
 
-def read_las(path, *, max_points=None) -> PointRecording:
-    """Read a LAS/LAZ file (all points, or the first ``max_points``)."""
+def _check_count(path, h, n_read, limits):
+    """Refuse a declared point count the file cannot hold (uncompressed) or the budget does not allow."""
+    n = int(h.point_count)
+    if n > MAX_POINTS:
+        raise ValueError(f"{path}: absurd LAS point count {n}")
+    size = os.path.getsize(path)
+    rec = int(h.point_format.size)
+    if not h.are_points_compressed:
+        need = h.offset_to_point_data + n * rec
+        if need > size:
+            raise ValueError(f"{path}: LAS header announces {n} points ({need} bytes), the file has "
+                             f"{size} bytes (truncated, or an absurd count)")
+    kind = "LAZ" if h.are_points_compressed else "LAS"
+    limits.check_points(path, f"the {kind} file (header: {n:,} points)", n_read)
+    if h.are_points_compressed:
+        limits.check_bytes(path, f"decompressing {n_read:,} LAZ points of {rec} bytes", n_read * rec)
+
+
+def read_las(path, *, max_points=None, limits=None) -> PointRecording:
+    """Read a LAS/LAZ file (all points, or the first ``max_points``); limits: the reading budget
+    (``sprintblur.io.limits``), checked against the header's point count before reading."""
     laspy = _laspy()
     path = os.fspath(path)
+    limits = resolve(limits)
+    max_points = options.count("max_points", max_points)
     check_header(path)
     try:
         with laspy.open(path) as reader:
@@ -102,14 +163,8 @@ def read_las(path, *, max_points=None) -> PointRecording:
             if h.are_points_compressed:
                 _check_laz(laspy, path)
             n = int(h.point_count)
-            if n > MAX_POINTS:
-                raise ValueError(f"{path}: absurd LAS point count {n}")
-            if not h.are_points_compressed:
-                need = h.offset_to_point_data + n * h.point_format.size
-                if need > os.path.getsize(path):
-                    raise ValueError(f"{path}: LAS header announces {n} points ({need} bytes), the file has "
-                                     f"{os.path.getsize(path)} bytes (truncated, or an absurd count)")
-            take = n if max_points is None else min(n, int(max_points))
+            take = n if max_points is None else min(n, max_points)
+            _check_count(path, h, take, limits)
             pts = reader.read_points(take)
             if len(pts) != take:
                 raise ValueError(f"{path}: LAS header announces {n} points but only {len(pts)} could be read (truncated?)")
@@ -118,26 +173,40 @@ def read_las(path, *, max_points=None) -> PointRecording:
     except ValueError as e:
         if str(e).startswith(path):
             raise
-        raise ValueError(f"{path}: {e}") from None
-    except (laspy.errors.LaspyException, OSError, EOFError, MemoryError, Exception) as e:
-        # A damaged header can make laspy fail anywhere (struct errors, huge VLR sizes, ...).
+        raise ValueError(f"{path}: cannot read LAS/LAZ ({e})") from None
+    except _errors(laspy) as e:
+        # A damaged header or LAZ stream makes laspy fail anywhere (struct errors, bad sizes, ...).
         raise ValueError(f"{path}: cannot read LAS/LAZ ({type(e).__name__}: {e})") from None
 
 
-def iter_las(path, *, chunk_points: int = 1_000_000):
-    """Yield the file ``chunk_points`` points at a time (laspy's chunk iterator)."""
+def iter_las(path, *, chunk_points: int = 1_000_000, limits=None):
+    """Yield the file ``chunk_points`` points at a time (laspy's chunk iterator); the budget applies
+    to a chunk."""
     laspy = _laspy()
     path = os.fspath(path)
+    limits = resolve(limits)
+    chunk_points = options.count("chunk_points", chunk_points, allow_none=False, minimum=1)
     check_header(path)
-    with laspy.open(path) as reader:
-        if reader.header.are_points_compressed:
-            _check_laz(laspy, path)
-        total = 0
-        for pts in reader.chunk_iterator(int(chunk_points)):
-            total += len(pts)
-            yield _to_recording(path, pts, reader.header, {})
-        if total != reader.header.point_count:
-            raise ValueError(f"{path}: LAS header announces {reader.header.point_count} points, {total} read")
+    try:
+        with laspy.open(path) as reader:
+            h = reader.header
+            if h.are_points_compressed:
+                _check_laz(laspy, path)
+            _check_count(path, h, min(int(h.point_count), chunk_points), limits)
+            total = 0
+            for pts in reader.chunk_iterator(chunk_points):
+                total += len(pts)
+                if total > h.point_count:
+                    raise ValueError(f"{path}: LAS data holds more points than the header's {h.point_count}")
+                yield _to_recording(path, pts, h, {})
+            if total != h.point_count:
+                raise ValueError(f"{path}: LAS header announces {h.point_count} points, {total} read")
+    except ValueError as e:
+        if str(e).startswith(path):
+            raise
+        raise ValueError(f"{path}: cannot read LAS/LAZ ({e})") from None
+    except _errors(laspy) as e:
+        raise ValueError(f"{path}: cannot read LAS/LAZ ({type(e).__name__}: {e})") from None
 
 
 def write_las(path, columns: dict, *, scale: float = 1e-4, compress=None):

@@ -93,8 +93,14 @@ def decode_timestamps(timestamp_type, raw) -> np.ndarray:
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
         raise ValueError(f"unknown timestamp type {int(tt[i])} (package {i})")
-    ns = raw.view("<u8").reshape(-1).astype(np.int64)
+    u = raw.view("<u8").reshape(-1)
     utc = tt == 3
+    # A u64 of 2**63 or more would wrap negative as int64: refused, not wrapped.
+    big = ~utc & (u > np.uint64(np.iinfo(np.int64).max))
+    if big.any():
+        i = int(np.flatnonzero(big)[0])
+        raise ValueError(f"package timestamp {int(u[i])} ns does not fit in int64 ns (package {i})")
+    ns = u.astype(np.int64)
     if utc.any():
         r = raw[utc]
         year = r[:, 0].astype(np.int64) + 2000
@@ -107,8 +113,6 @@ def decode_timestamps(timestamp_type, raw) -> np.ndarray:
         months = ((year - 1970) * 12 + month - 1).astype("datetime64[M]")
         days = months.astype("datetime64[D]").astype(np.int64) + day - 1
         ns[utc] = days * 86_400_000_000_000 + hour * 3_600_000_000_000 + us * 1000
-    elif ns.size and (ns < 0).any():
-        raise ValueError("package timestamp does not fit in int64 ns")
     return ns
 
 
@@ -166,6 +170,14 @@ def point_times_ns(package_ns, records_per_package: int, returns: int, interval_
     """
     package_ns = np.asarray(package_ns, dtype=np.int64).reshape(-1, 1, 1)
     step = np.asarray(interval_ns, dtype=np.int64).reshape(-1, 1, 1)
+    if package_ns.size and step.size:
+        # Checked before adding: the last record's time must still be an int64.
+        if int(step.min()) < 0:
+            raise ValueError(f"point interval {int(step.min())} ns is negative")
+        last = int(package_ns.max()) + (records_per_package - 1) * int(step.max())
+        if last > np.iinfo(np.int64).max:
+            raise ValueError(f"package timestamp {int(package_ns.max())} ns plus {records_per_package - 1} point "
+                             f"intervals of {int(step.max())} ns passes 2**63 ns (int64); a damaged timestamp?")
     i = np.arange(records_per_package, dtype=np.int64).reshape(1, -1, 1)
     t = package_ns + i * step
     return np.broadcast_to(t, (package_ns.shape[0], records_per_package, returns)).reshape(-1)

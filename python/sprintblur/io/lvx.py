@@ -293,7 +293,10 @@ def read_lvx(path) -> LvxFile:
         k = lp.RETURNS[dt]
         spacing = np.array([lp.POINT_INTERVAL_NS.get(dev_type[d], 0) for d in hdr["device_index"][rows]],
                            dtype=np.int64)
-        t = lp.point_times_ns(hdr["timestamp_ns"][rows], npts, k, spacing)
+        try:
+            t = lp.point_times_ns(hdr["timestamp_ns"][rows], npts, k, spacing)
+        except ValueError as exc:
+            raise ValueError(f"{path}: {exc}") from None
         parts.append((np.repeat(rows, npts * k), dec["points"], dec["reflectivity"], dec["tag"], t))
     if parts:
         pkg = np.concatenate([q[0] for q in parts])

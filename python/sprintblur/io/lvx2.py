@@ -19,6 +19,8 @@ import struct
 
 import numpy as np
 
+from . import options
+from .limits import resolve
 from .lvx_reader import MAGIC, MAX_DEVICES, PUBLIC_HEADER, SIGNATURE, _cut, _err, _File
 from .recording import PointRecording
 
@@ -159,7 +161,7 @@ def _index(f, allow_truncated):
 _SIZES = np.array([0, POINT_DTYPES[1][0].itemsize, POINT_DTYPES[2][0].itemsize])
 
 
-def _decode(f, ix, sel, origin, point_interval_ns) -> PointRecording:
+def _decode(f, ix, sel, origin, point_interval_ns, limits) -> PointRecording:
     """Decode the packages ``sel`` (indices in file order) into one recording."""
     path = f.path
     hdr, off = ix["hdr"], ix["offset"]
@@ -167,6 +169,7 @@ def _decode(f, ix, sel, origin, point_interval_ns) -> PointRecording:
     counts = (hdr["length"][sel] // _SIZES[hdr["data_type"][sel]]).astype(np.int64)
     starts = np.concatenate([[0], np.cumsum(counts)])
     n = int(starts[-1])
+    limits.check_points(path, "the LVX2 data read", n)
     points = np.empty((n, 3), np.float64)
     time_ns = np.empty(n, np.int64)
     refl = np.empty(n, np.uint8)
@@ -199,6 +202,11 @@ def _decode(f, ix, sel, origin, point_interval_ns) -> PointRecording:
                 if missing:
                     raise _err(path, f"no known point interval for device type {missing[0]}; pass point_interval_ns")
                 step = np.array([POINT_INTERVAL_NS[t] for t in types], np.int64)
+            # Checked before adding: the last point's time must still be an int64.
+            last = int(ns[pk].max()) + (m - 1) * int(step.max()) if m else 0
+            if last > np.iinfo(np.int64).max:
+                raise _err(path, f"package timestamp {int(ns[pk].max())} ns plus {m - 1} point intervals of "
+                                 f"{int(step.max())} ns passes 2**63 ns (int64); a damaged timestamp?")
             time_ns[dst] = (ns[pk][:, None] + np.arange(m) * step[:, None]).reshape(-1)
     devices = ix["devices"]
     return PointRecording(points, (time_ns - origin) * 1e-9, time_ns=time_ns, reflectivity=refl, tag=tag,
@@ -210,8 +218,12 @@ def _decode(f, ix, sel, origin, point_interval_ns) -> PointRecording:
 
 
 def read_lvx2(path, *, point_interval_ns=None, time_window=None, max_points=None,
-              allow_truncated=False) -> PointRecording:
+              allow_truncated=False, limits=None) -> PointRecording:
     """Read an LVX2 file; options as ``lvx_reader.read_lvx``."""
+    limits = resolve(limits)
+    point_interval_ns = options.interval_ns(point_interval_ns)
+    time_window = options.time_window(time_window)
+    max_points = options.count("max_points", max_points)
     with _File(path) as f:
         ix = _index(f, allow_truncated)
         hdr = ix["hdr"]
@@ -224,14 +236,15 @@ def read_lvx2(path, *, point_interval_ns=None, time_window=None, max_points=None
         if max_points is not None:
             counts = (hdr["length"][sel] // _SIZES[hdr["data_type"][sel]]).astype(np.int64)
             sel = sel[:np.searchsorted(np.cumsum(counts), int(max_points)) + 1]
-        rec = _decode(f, ix, sel, origin, point_interval_ns)
+        rec = _decode(f, ix, sel, origin, point_interval_ns, limits)
     return _cut(rec, time_window, max_points)
 
 
-def iter_lvx2(path, *, chunk_frames: int = 20, point_interval_ns=None, allow_truncated=False):
+def iter_lvx2(path, *, chunk_frames: int = 20, point_interval_ns=None, allow_truncated=False, limits=None):
     """Yield the recording ``chunk_frames`` LVX2 frames at a time (times share one origin)."""
-    if chunk_frames < 1:
-        raise ValueError("chunk_frames must be >= 1")
+    chunk_frames = options.count("chunk_frames", chunk_frames, allow_none=False, minimum=1)
+    point_interval_ns = options.interval_ns(point_interval_ns)
+    limits = resolve(limits)
     with _File(path) as f:
         ix = _index(f, allow_truncated)
         ns = ix["hdr"]["timestamp"].astype(np.int64)
@@ -239,4 +252,4 @@ def iter_lvx2(path, *, chunk_frames: int = 20, point_interval_ns=None, allow_tru
         first = ix["first"]
         for a in range(0, len(first) - 1, chunk_frames):
             b = min(a + chunk_frames, len(first) - 1)
-            yield _decode(f, ix, np.arange(first[a], first[b]), origin, point_interval_ns)
+            yield _decode(f, ix, np.arange(first[a], first[b]), origin, point_interval_ns, limits)

@@ -21,6 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import livox_points as lp
+from . import options
+from .limits import resolve
 from .recording import PointRecording
 
 SIGNATURE = b"livox_tech"
@@ -259,16 +261,21 @@ def _intervals(index: LvxIndex, sel, override):
     return out
 
 
-def _decode(f, index: LvxIndex, packages, origin_ns, point_interval_ns, imu=True) -> PointRecording:
+def _points_per_package(gen):
+    return np.array([0 if d == lp.IMU_DATA_TYPE else lp.record_layout(d, gen)[1] * lp.RETURNS[d]
+                     for d in range(9)], np.int64)
+
+
+def _decode(f, index: LvxIndex, packages, origin_ns, point_interval_ns, imu=True, limits=None) -> PointRecording:
     """Decode the given packages (indices into the index, in file order)."""
     gen = index.generation
     hdr = index.package_header[packages]
     types = hdr["data_type"].astype(np.int64)
-    per = np.array([0 if d == lp.IMU_DATA_TYPE else lp.record_layout(d, gen)[1] * lp.RETURNS[d]
-                    for d in range(9)], np.int64)
-    counts = per[types]
+    counts = _points_per_package(gen)[types]
     starts = np.concatenate([[0], np.cumsum(counts)])
     n = int(starts[-1])
+    if limits is not None:
+        limits.check_points(index.path, "the LVX data read", n)
     points = np.empty((n, 3), np.float64)
     time_ns = np.empty(n, np.int64)
     refl = np.empty(n, np.uint8)
@@ -300,7 +307,10 @@ def _decode(f, index: LvxIndex, packages, origin_ns, point_interval_ns, imu=True
             refl[dst] = out["reflectivity"]
             tag[dst] = out["tag"]
             ret[dst] = out["return_index"]
-            time_ns[dst] = lp.point_times_ns(index.package_ns[pk], r, k, _intervals(index, pk, point_interval_ns))
+            try:
+                time_ns[dst] = lp.point_times_ns(index.package_ns[pk], r, k, _intervals(index, pk, point_interval_ns))
+            except ValueError as e:
+                raise _err(index.path, str(e)) from None
             dev[dst] = np.repeat(index.package_header["device_index"][pk], r * k)
     times = (time_ns - origin_ns) * 1e-9
     frames_of = np.searchsorted(index.frame_first_package, packages, side="right") - 1
@@ -351,7 +361,7 @@ def _cut(rec: PointRecording, time_window, max_points):
 
 
 def read_lvx(path, *, point_interval_ns=None, time_window=None, max_points=None, imu=True,
-             allow_truncated=False) -> PointRecording:
+             allow_truncated=False, limits=None) -> PointRecording:
     """Read an LVX v1.1 (or v0) file.
 
     point_interval_ns: override the record spacing of the device type (4,167 ns Tele-15 /
@@ -359,32 +369,38 @@ def read_lvx(path, *, point_interval_ns=None, time_window=None, max_points=None,
     package; only the packages that reach it are decoded. max_points: stop after that many
     points (recorded in metadata). imu: keep IMU samples (type 6) as ``metadata["imu"]``.
     allow_truncated: keep the whole packages of a cut-off last frame instead of refusing;
-    ``metadata["truncated"]`` then says so.
+    ``metadata["truncated"]`` then says so. limits: the reading budget (``sprintblur.io.limits``).
     """
+    limits = resolve(limits)
+    point_interval_ns = options.interval_ns(point_interval_ns)
+    time_window = options.time_window(time_window)
+    max_points = options.count("max_points", max_points)
     with _File(path) as f:
         index = _index(f, allow_truncated)
         origin = _origin(index)
         sel = _select(index, origin, time_window)
         if max_points is not None:
-            per = np.array([0 if d == 6 else lp.record_layout(d, index.generation)[1] * lp.RETURNS[d]
-                            for d in range(9)])
+            per = _points_per_package(index.generation)
             need = np.searchsorted(np.cumsum(per[index.data_type[sel]]), int(max_points)) + 1
             sel = sel[:need]
-        rec = _decode(f, index, sel, origin, point_interval_ns, imu)
+        rec = _decode(f, index, sel, origin, point_interval_ns, imu, limits)
     return _cut(rec, time_window, max_points)
 
 
-def iter_lvx(path, *, chunk_frames: int = 20, point_interval_ns=None, imu=True, allow_truncated=False):
+def iter_lvx(path, *, chunk_frames: int = 20, point_interval_ns=None, imu=True, allow_truncated=False,
+             limits=None):
     """Yield the recording ``chunk_frames`` LVX frames at a time (times share one origin).
 
-    The whole file is indexed first (and so refused before anything is yielded if malformed).
+    The whole file is indexed first (and so refused before anything is yielded if malformed);
+    the point budget of ``limits`` applies to each chunk.
     """
-    if chunk_frames < 1:
-        raise ValueError("chunk_frames must be >= 1")
+    chunk_frames = options.count("chunk_frames", chunk_frames, allow_none=False, minimum=1)
+    point_interval_ns = options.interval_ns(point_interval_ns)
+    limits = resolve(limits)
     with _File(path) as f:
         index = _index(f, allow_truncated)
         origin = _origin(index)
         first = index.frame_first_package
         for a in range(0, len(first) - 1, chunk_frames):
             b = min(a + chunk_frames, len(first) - 1)
-            yield _decode(f, index, np.arange(first[a], first[b]), origin, point_interval_ns, imu)
+            yield _decode(f, index, np.arange(first[a], first[b]), origin, point_interval_ns, imu, limits)

@@ -14,11 +14,14 @@ import os
 import numpy as np
 
 from . import lzf_codec
+from .limits import resolve
 from .recording import PointRecording, recording_from_fields
 
 _TYPES = {("F", 4): "<f4", ("F", 8): "<f8", ("I", 1): "i1", ("I", 2): "<i2", ("I", 4): "<i4", ("I", 8): "<i8",
           ("U", 1): "u1", ("U", 2): "<u2", ("U", 4): "<u4", ("U", 8): "<u8"}
 MAX_HEADER = 1 << 16
+MAX_ELEMENTS = 1 << 16    # values a point (a VFH descriptor has 308)
+LZF_MAX_RATIO = 88        # an LZF back-reference of 3 bytes yields at most 264
 
 
 def _header(path, head: bytes):
@@ -38,6 +41,8 @@ def _header(path, head: bytes):
     for k in ("FIELDS", "SIZE", "TYPE", "WIDTH", "HEIGHT", "DATA"):
         if k not in keys:
             raise ValueError(f"{path}: PCD header lacks {k}")
+        if not keys[k]:
+            raise ValueError(f"{path}: PCD header line {k} has no value")
     fields = keys["FIELDS"]
     count = keys.get("COUNT", ["1"] * len(fields))
     if not (len(keys["SIZE"]) == len(keys["TYPE"]) == len(count) == len(fields)):
@@ -55,10 +60,18 @@ def _header(path, head: bytes):
         if (t.upper(), s) not in _TYPES or c < 1:
             raise ValueError(f"{path}: PCD field {name} has an unsupported type {t}{s} x {c}")
         desc.append((name, _TYPES[(t.upper(), s)], c))
+    if sum(c for _, _, c in desc) > MAX_ELEMENTS:
+        raise ValueError(f"{path}: PCD point of {sum(c for _, _, c in desc)} values (COUNT), more than {MAX_ELEMENTS}")
     # Padding fields are named "_"; give them unique names for NumPy.
     names = [n if n != "_" else f"_pad{i}" for i, (n, _, _) in enumerate(desc)]
+    if len(set(names)) != len(names):
+        raise ValueError(f"{path}: PCD FIELDS names a field twice ({' '.join(fields)})")
     dtype = np.dtype([(nm, t) if c == 1 else (nm, t, (c,)) for nm, (_, t, c) in zip(names, desc)])
-    return dtype, npts, keys["DATA"][0].lower(), pos, keys
+    try:
+        viewpoint = [float(v) for v in keys.get("VIEWPOINT", [])]
+    except ValueError:
+        raise ValueError(f"{path}: PCD VIEWPOINT is not numbers ({' '.join(keys['VIEWPOINT'])[:80]})") from None
+    return dtype, npts, keys["DATA"][0].lower(), pos, keys, viewpoint
 
 
 def _fields(rec):
@@ -73,21 +86,28 @@ def _fields(rec):
     return out
 
 
-def read_pcd(path, *, time_field=None, time_unit=None, require_time=False) -> PointRecording:
-    """Read a PCD file (any of the three encodings) into a PointRecording."""
+def read_pcd(path, *, time_field=None, time_unit=None, require_time=False, limits=None) -> PointRecording:
+    """Read a PCD file (any of the three encodings) into a PointRecording.
+
+    limits: the reading budget (``sprintblur.io.limits``): points, and the raw size of
+    ``binary_compressed`` data.
+    """
     path = os.fspath(path)
+    limits = resolve(limits)
     size = os.path.getsize(path)
     with open(path, "rb") as f:
         head = f.read(min(size, MAX_HEADER))
-        dtype, n, enc, start, keys = _header(path, head)
-        meta = {"pcd_encoding": enc, "pcd_version": (keys.get("VERSION") or ["?"])[0],
-                "viewpoint": [float(v) for v in keys.get("VIEWPOINT", [])]}
+        dtype, n, enc, start, keys, viewpoint = _header(path, head)
+        meta = {"pcd_encoding": enc, "pcd_version": (keys.get("VERSION") or ["?"])[0], "viewpoint": viewpoint}
+        if enc not in ("ascii", "binary", "binary_compressed"):
+            raise ValueError(f"{path}: unknown PCD DATA encoding {enc!r}")
         if enc == "ascii":
             f.seek(start)
             text = f.read()
             rows = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith(b"#")]
             if len(rows) != n:
                 raise ValueError(f"{path}: PCD announces {n} points but its ascii data has {len(rows)} rows")
+            limits.check_points(path, "the PCD file", n)
             cols = []   # one text column per element: (field, element or None, dtype)
             for nm in dtype.names:
                 sub = dtype[nm]
@@ -111,6 +131,7 @@ def read_pcd(path, *, time_field=None, time_unit=None, require_time=False) -> Po
             if start + need > size:
                 raise ValueError(f"{path}: PCD binary data truncated: {n} points need {need} bytes, "
                                  f"{size - start} present")
+            limits.check_points(path, "the PCD file", n)
             if n == 0:
                 rec = np.zeros(0, dtype)
             else:
@@ -121,15 +142,24 @@ def read_pcd(path, *, time_field=None, time_unit=None, require_time=False) -> Po
             sizes = f.read(8)
             if len(sizes) < 8:
                 raise ValueError(f"{path}: PCD binary_compressed data truncated (no size words)")
-            csize, usize = np.frombuffer(sizes, "<u4")
+            csize, usize = (int(v) for v in np.frombuffer(sizes, "<u4"))
             if usize != n * dtype.itemsize:
                 raise ValueError(f"{path}: PCD binary_compressed raw size {usize} does not match "
                                  f"{n} points x {dtype.itemsize} bytes")
-            comp = f.read(int(csize))
+            left = size - start - 8
+            if csize > left:
+                raise ValueError(f"{path}: PCD binary_compressed data truncated: compressed size {csize} bytes, "
+                                 f"{left} present")
+            if usize > LZF_MAX_RATIO * csize:
+                raise ValueError(f"{path}: PCD binary_compressed raw size {usize} cannot come from {csize} bytes "
+                                 f"of LZF data (at most {LZF_MAX_RATIO}x): a damaged size word")
+            limits.check_bytes(path, "the PCD binary_compressed data", usize)
+            limits.check_points(path, "the PCD file", n)
+            comp = f.read(csize)
             if len(comp) < csize:
                 raise ValueError(f"{path}: PCD binary_compressed data truncated ({len(comp)} of {csize} bytes)")
             try:
-                raw = lzf_codec.decompress(comp, int(usize))
+                raw = lzf_codec.decompress(comp, usize)
             except ValueError as e:
                 raise ValueError(f"{path}: {e}") from None
             rec = np.empty(n, dtype)
@@ -139,8 +169,6 @@ def read_pcd(path, *, time_field=None, time_unit=None, require_time=False) -> Po
                 rec[nm] = np.frombuffer(raw, dtype=dtype[nm].base, count=n * max(1, int(np.prod(dtype[nm].shape))),
                                         offset=pos).reshape(rec[nm].shape)
                 pos += b
-        else:
-            raise ValueError(f"{path}: unknown PCD DATA encoding {enc!r}")
     fields = _fields(rec)
     return recording_from_fields(fields, source=path, fmt="pcd", time_field=time_field, time_unit=time_unit,
                                  require_time=require_time, metadata=meta)

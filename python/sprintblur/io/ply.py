@@ -11,6 +11,7 @@ import os
 
 import numpy as np
 
+from .limits import resolve
 from .recording import PointRecording, recording_from_fields
 
 _TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
@@ -66,9 +67,11 @@ def _header(path, head: bytes):
     return fmt, elements, comments, stop + 1
 
 
-def read_ply(path, *, time_field=None, time_unit=None, require_time=False) -> PointRecording:
-    """Read the vertex element of a PLY file into a PointRecording."""
+def read_ply(path, *, time_field=None, time_unit=None, require_time=False, limits=None) -> PointRecording:
+    """Read the vertex element of a PLY file into a PointRecording (limits: the reading budget,
+    ``sprintblur.io.limits``)."""
     path = os.fspath(path)
+    limits = resolve(limits)
     size = os.path.getsize(path)
     with open(path, "rb") as f:
         head = f.read(min(size, MAX_HEADER))
@@ -81,6 +84,11 @@ def read_ply(path, *, time_field=None, time_unit=None, require_time=False) -> Po
         if any(t == "list" for _, t, _ in props):
             raise ValueError(f"{path}: PLY vertex element has a list property; only scalar vertex properties are read")
         order = ">" if fmt == "binary_big_endian" else "<"
+        names_v = [nm for nm, _, _ in props]
+        if not props:
+            raise ValueError(f"{path}: PLY vertex element has no properties")
+        if len(set(names_v)) != len(names_v):
+            raise ValueError(f"{path}: PLY vertex element names a property twice ({' '.join(names_v)[:200]})")
         dtype = np.dtype([(nm, order + t) for nm, t, _ in props])
         meta = {"ply_format": fmt, "comments": comments}
         if fmt == "ascii":
@@ -90,6 +98,7 @@ def read_ply(path, *, time_field=None, time_unit=None, require_time=False) -> Po
             rows = text[skip:skip + n]
             if len(rows) < n:
                 raise ValueError(f"{path}: PLY announces {n} vertices but its ascii data has {max(0, len(text) - skip)} rows")
+            limits.check_points(path, "the PLY vertex element", n)
             try:
                 rec = np.loadtxt(rows, dtype=dtype, ndmin=1, usecols=range(len(props))) if n else np.zeros(0, dtype)
             except ValueError as e:
@@ -104,6 +113,7 @@ def read_ply(path, *, time_field=None, time_unit=None, require_time=False) -> Po
             if pos + need > size:
                 raise ValueError(f"{path}: PLY vertex data truncated: {n} vertices need {need} bytes from byte "
                                  f"{pos}, the file has {size}")
+            limits.check_points(path, "the PLY vertex element", n)
             if n == 0:
                 rec = np.zeros(0, dtype)
             else:

@@ -74,6 +74,11 @@ class PointRecording:
             return self
         return self.subset(np.argsort(self.times, kind="stable"))
 
+    @property
+    def has_time(self) -> bool:
+        """Whether the file gave per-point times (False: ``times`` are all zero, ``time_source`` None)."""
+        return self.metadata.get("time_source") is not None
+
     def valid(self) -> np.ndarray:
         """Mask of real returns: finite, and not (0, 0, 0), which Livox writes where a beam got no echo."""
         return np.isfinite(self.points).all(axis=1) & np.any(self.points != 0.0, axis=1)
@@ -95,6 +100,55 @@ TIME_NAMES = ("t", "time", "times", "timestamp", "offset_time", "gps_time")
 REFLECTIVITY_NAMES = ("reflectivity", "intensity")
 LINE_NAMES = ("line", "ring", "laser_id", "channel")
 TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
+
+
+INT64_MAX = np.iinfo(np.int64).max
+INT64_MIN = np.iinfo(np.int64).min
+
+
+def integer_ns(values, *, source, what) -> np.ndarray:
+    """Integer nanoseconds as int64, refusing values int64 cannot hold (instead of wrapping them)."""
+    v = np.asarray(values)
+    if not np.issubdtype(v.dtype, np.integer):
+        return float_seconds_to_ns(v, 1e-9, source=source, what=what)
+    if v.size and v.dtype.kind == "u" and int(v.max()) > INT64_MAX:
+        raise ValueError(f"{source}: {what} holds {int(v.max())} ns, beyond int64 nanoseconds (year 2262)")
+    return v.astype(np.int64)
+
+
+def float_seconds_to_ns(values, unit_s: float = 1.0, *, source, what) -> np.ndarray:
+    """Times in ``unit_s`` seconds (float) as int64 ns, refusing NaN, inf and values beyond int64 ns."""
+    v = np.asarray(values, dtype=np.float64)
+    if not v.size:
+        return np.zeros(v.shape, np.int64)
+    if not np.isfinite(v).all():
+        raise ValueError(f"{source}: {what} holds NaN or inf")
+    ns = v * (unit_s * 1e9)
+    # 2**63 is exact in float64; anything at or beyond it would wrap to INT64_MIN.
+    if ns.max() >= 2.0 ** 63 or ns.min() < -(2.0 ** 63):
+        raise ValueError(f"{source}: {what} holds {float(v[np.argmax(np.abs(ns))]):g} "
+                         f"({'s' if unit_s == 1.0 else f'x {unit_s:g} s'}), beyond int64 nanoseconds (+-292 years)")
+    return np.rint(ns).astype(np.int64)
+
+
+def add_ns(base, offsets, *, source, what) -> np.ndarray:
+    """``base + offsets`` in int64 ns (``base`` a Python int or an array broadcast against ``offsets``),
+    refused where the sum would pass int64 instead of wrapping."""
+    o = np.asarray(offsets)
+    if isinstance(base, (int, np.integer)):
+        b_lo = b_hi = int(base)
+    else:
+        b = np.asarray(base)
+        if not b.size:
+            return np.zeros(np.broadcast_shapes(b.shape, o.shape), np.int64)
+        b_lo, b_hi = int(b.min()), int(b.max())
+    if not o.size:
+        return np.zeros(o.shape, np.int64)
+    hi, lo = b_hi + int(o.max()), b_lo + int(o.min())
+    if hi > INT64_MAX or lo < INT64_MIN:
+        raise ValueError(f"{source}: {what} {b_hi if hi > INT64_MAX else b_lo} ns plus the point offsets passes "
+                         f"the int64 nanosecond range (2**63 ns, year 2262); a damaged timestamp?")
+    return np.asarray(base, dtype=np.int64) + o.astype(np.int64)
 
 
 def _pick(names, wanted):
@@ -122,27 +176,41 @@ def recording_from_fields(fields: dict, *, source: str, fmt: str, time_field=Non
         raise ValueError(f"{source}: no {'/'.join(a for a, n in zip('xyz', axes) if n is None)} field "
                          f"(fields: {', '.join(names)})")
     n = len(fields[axes[0]])
+    for a in axes:
+        v = np.asarray(fields[a])
+        if v.shape != (n,) or v.dtype.kind not in "biuf":
+            raise ValueError(f"{source}: field {a} must be numbers, one a point; got {v.dtype} {v.shape}")
     points = np.empty((n, 3), np.float64)
     for i, a in enumerate(axes):
         points[:, i] = fields[a]
+    # Other columns of another length or kind are not per-point data: kept aside, not used.
+    odd = {k: np.asarray(v) for k, v in fields.items() if k not in axes and
+           (np.asarray(v).shape != (n,) or np.asarray(v).dtype.kind not in "biuf")}
+    fields = {k: v for k, v in fields.items() if k not in odd}
+    names = list(fields)
     used = set(axes)
     meta = {"format": fmt, **(metadata or {})}
     tname = time_field if time_field is not None else _pick(names, TIME_NAMES)
     if time_field is not None and time_field not in fields:
+        if time_field in odd:
+            raise ValueError(f"{source}: time field {time_field!r} is not numbers, one a point "
+                             f"({odd[time_field].dtype} {odd[time_field].shape})")
         raise ValueError(f"{source}: no time field {time_field!r} (fields: {', '.join(names)})")
     ns_name = _pick(names, ("time_ns",))
     time_ns = None
     if ns_name is not None:
-        time_ns = np.asarray(fields[ns_name]).astype(np.int64)
+        time_ns = integer_ns(fields[ns_name], source=source, what=f"field {ns_name}")
         used.add(ns_name)
     if tname is not None:
         col = np.asarray(fields[tname])
         unit = time_unit or ("s" if np.issubdtype(col.dtype, np.floating) else "ns")
         if unit not in TIME_UNITS:
             raise ValueError(f"time_unit must be one of {', '.join(TIME_UNITS)}, got {unit!r}")
+        if col.dtype.kind not in "iuf":
+            raise ValueError(f"{source}: time field {tname} is not numeric ({col.dtype})")
         times = col.astype(np.float64) * TIME_UNITS[unit]
         if unit == "ns" and np.issubdtype(col.dtype, np.integer) and time_ns is None:
-            time_ns = col.astype(np.int64)
+            time_ns = integer_ns(col, source=source, what=f"time field {tname}")
             origin = int(time_ns.min()) if n else 0
             times = (time_ns - origin) * 1e-9
             meta["time_origin_ns"] = origin
@@ -159,7 +227,7 @@ def recording_from_fields(fields: dict, *, source: str, fmt: str, time_field=Non
         times = np.zeros(n)
         meta["time_source"] = None
     if times.size and not np.isfinite(times).all():
-        raise ValueError(f"{source}: time field holds NaN or inf")
+        raise ValueError(f"{source}: time field {tname or ns_name} holds NaN or inf")
     opt = {}
     for key, cands in (("reflectivity", REFLECTIVITY_NAMES), ("tag", ("tag",)), ("line", LINE_NAMES),
                        ("return_index", ("return_index",))):
@@ -179,6 +247,7 @@ def recording_from_fields(fields: dict, *, source: str, fmt: str, time_field=Non
         meta["frame"] = np.asarray(fields[frame]).astype(np.int64)
         used.add(frame)
     rest = {k: np.asarray(v) for k, v in fields.items() if k not in used}
+    rest.update(odd)
     if rest:
         meta.setdefault("fields", {}).update(rest)
     return PointRecording(points, times, time_ns=time_ns, metadata=meta, **opt)
