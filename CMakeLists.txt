@@ -24,7 +24,8 @@ add_library(sprintblur_core STATIC
   cpp/src/outlier_removal.cpp
   cpp/src/correction.cpp
   cpp/src/clustering.cpp
-  cpp/src/grouping.cpp)
+  cpp/src/grouping.cpp
+  cpp/src/deskew.cpp)
 target_include_directories(sprintblur_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/cpp/include)
 target_link_libraries(sprintblur_core PUBLIC Eigen3::Eigen nanoflann::nanoflann Threads::Threads)
 # Bit-for-bit agreement with the reference implementations needs no fused multiply-adds.
@@ -44,7 +45,8 @@ if(SPRINTBLUR_BUILD_PYTHON)
     cpp/bindings/module.cpp
     cpp/bindings/bind_filters.cpp
     cpp/bindings/bind_grouping.cpp
-    cpp/bindings/bind_clustering.cpp)
+    cpp/bindings/bind_clustering.cpp
+    cpp/bindings/bind_deskew.cpp)
   target_link_libraries(_core PRIVATE sprintblur_core sprintblur_pcl_reference)
   install(TARGETS _core LIBRARY DESTINATION sprintblur)
 endif()

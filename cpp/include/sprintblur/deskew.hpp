@@ -1,0 +1,35 @@
+#pragma once
+// The limbs' share of motion compensation: after the whole body has been moved to each frame's
+// reference time, what still moves (legs, arms) is estimated from the neighbouring frames.
+//
+// For a point q of frame k, m is the mean of frame k's points within `radius` of q. In a
+// neighbouring frame j (moved by the whole-body motion body[k] - body[j] into frame k's
+// place) the same part of the body is found by a mean-shift: start at f = 0, take the mean m_j
+// of frame j's points within `radius` of m + f, set f = m_j - m, repeat `iterations` times.
+// f is how far that part moved relative to the body over t_ref[j] - t_ref[k]; the residual
+// velocity is the least-squares slope of f over the time offsets of all neighbours used
+// (sum f dt / sum dt^2). A point whose neighbourhood is empty in every neighbour gets 0.
+#include <cstddef>
+#include <vector>
+
+#include "sprintblur/cloud.hpp"
+
+namespace sprintblur {
+
+struct ResidualFlowParams {
+  double radius = 0.15;  // metres, finite, > 0
+  int iterations = 3;    // mean-shift steps per neighbouring frame, 1..100
+  int neighbours = 1;    // frames on each side used, 1..10
+};
+
+// Throws std::invalid_argument for a radius, iteration or neighbour count out of range.
+void validate_flow_params(const ResidualFlowParams& params);
+
+// frames: F clouds, each already compensated to its own reference time t_ref[k] (strictly
+// increasing, finite). body: F x 3 row-major whole-body position at each t_ref. velocity[k]
+// receives frames[k].size x 3 values (metres per second). Deterministic and independent of
+// `threads`; the clouds must outlive the call.
+void residual_velocities(const std::vector<CloudView>& frames, const double* t_ref, const double* body,
+                         const ResidualFlowParams& params, const std::vector<double*>& velocity, int threads = 1);
+
+}  // namespace sprintblur
