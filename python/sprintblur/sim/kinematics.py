@@ -354,6 +354,52 @@ class SprintKinematics:
                 break
         return t
 
+    # ---- truth for sprint analysis -------------------------------------------------
+    def contacts(self, t_end: float, t_begin: float = 0.0):
+        """Every foot contact whose touchdown lies in ``[t_begin, t_end]`` (sprint time).
+
+        Contact k starts when the step count reaches k (even k: left foot, odd k: right) and
+        ends at toe-off, when the leg's stride phase reaches its stance fraction, i.e. when
+        ``step_count(t) - k = contact_time(t) * step_frequency(t)``. Returns a dict of arrays:
+        index, foot (0 left, 1 right), touchdown, toe_off (s) and the contact point
+        (x, y, z: the lowest sole point at mid-contact, track axes).
+        """
+        k0 = int(np.ceil(self.step_count(np.array([max(t_begin, 0.0)]))[0] - 1e-9))
+        k1 = int(np.floor(self.step_count(np.array([max(t_end, 0.0)]))[0] + 1e-9))
+        idx = np.arange(k0, k1 + 1, dtype=np.int64)
+        if len(idx) == 0:
+            empty = np.zeros(0)
+            return {"index": idx, "foot": idx.astype(np.int8), "touchdown": empty, "toe_off": empty,
+                    "position": np.zeros((0, 3))}
+        kf = idx.astype(float)
+        td = self._invert_step_count(kf, np.zeros(len(kf)))
+        # Toe-off: bisection on a monotone function of t after touchdown.
+        lo, hi = td.copy(), td + 1.0
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            g = self.step_count(mid) - kf - self.contact_time(mid) * self.step_frequency(mid)
+            lo = np.where(g < 0, mid, lo)
+            hi = np.where(g < 0, hi, mid)
+        to = 0.5 * (lo + hi)
+        foot = (idx % 2).astype(np.int8)
+        rot, pos = self.pose(0.5 * (td + to))
+        position = np.empty((len(idx), 3))
+        for side, code in (("l", 0), ("r", 1)):
+            s = SEGMENT_INDEX[f"foot_{side}"]
+            m = foot == code
+            if np.any(m):
+                v = np.einsum("mij,vj->mvi", rot[m, s], self.body.vertices[s]) + pos[m, s][:, None, :]
+                low = np.argmin(v[:, :, 2], axis=1)
+                position[m] = v[np.arange(int(m.sum())), low]
+        return {"index": idx, "foot": foot, "touchdown": td, "toe_off": to, "position": position}
+
+    def reference_position(self, t):
+        """The body reference (the pelvis's path point: hip-joint midpoint without the
+        per-step sway and bounce), track axes (M, 3); its height is the running hip height."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        x, y, _ = self.path(self.distance(t))
+        return np.stack([self.p.start_x + x, y, np.full_like(x, 0.875 * self.scale)], -1)
+
     # ---- convenience --------------------------------------------------------------
     def segment_velocity_bound(self, t):
         """A generous bound on any body point's speed at time t (m/s)."""

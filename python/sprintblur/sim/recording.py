@@ -22,7 +22,7 @@ from .cache import recording_dir
 from .config import FRAME_DURATION_S, SIM_VERSION, SimConfig
 from .metrics import FrameTruth, frame_metrics
 from .scan_pattern import POINT_PERIOD_NS, POINTS_PER_PACKAGE
-from .simulator import LABELS, RUNNER, simulate_arrays
+from .simulator import LABELS, RUNNER, simulate_arrays, sprint_truth
 
 LVX_NAME = "recording.lvx"
 SIDECAR_NAME = "recording.truth.npz"
@@ -30,6 +30,7 @@ SIDECAR_NAME = "recording.truth.npz"
 # starts a while after it, as a real one would.
 TIMESTAMP_BASE_NS = 12_500_000_000
 FRAME_NS = int(round(FRAME_DURATION_S * 1e9))
+_SPRINT_TRUTH = ("reference_t", "reference_position", "reference_velocity", "contacts", "onset")
 
 
 @dataclass(repr=False)
@@ -65,8 +66,27 @@ class Recording:
     generation_seconds: float = float("nan")
     lvx_path: str | None = None
     metadata: dict = field(default_factory=dict)   # config, mounting pose, labels, axes, timing
+    # Sprint-analysis truth (``simulator.sprint_truth``): the body reference every 10 ms
+    # (recording seconds, track axes, speed) and every foot contact, one row each:
+    # index, foot (0 left, 1 right), touchdown, toe-off (recording s), contact x, y, z.
+    reference_t: np.ndarray | None = None
+    reference_position: np.ndarray | None = None
+    reference_velocity: np.ndarray | None = None
+    contacts: np.ndarray | None = None
+    onset: float = 0.0             # recording time of the first movement (s)
 
     LABELS = LABELS
+
+    def __post_init__(self):
+        if self.contacts is None:   # an older sidecar: the truth follows from the configuration
+            self._set_sprint_truth(sprint_truth(self.config))
+
+    def _set_sprint_truth(self, truth: dict) -> None:
+        self.reference_t = np.asarray(truth["reference_t"], dtype=np.float64)
+        self.reference_position = np.asarray(truth["reference_position"], dtype=np.float64)
+        self.reference_velocity = np.asarray(truth["reference_velocity"], dtype=np.float64)
+        self.contacts = np.asarray(truth["contacts"], dtype=np.float64).reshape(-1, 7)
+        self.onset = float(truth["onset"])
 
     def __repr__(self) -> str:
         c = self.runner_counts()
@@ -217,6 +237,9 @@ class Recording:
             "t_ref": self.t_ref, "surfaces": self.surfaces.astype(np.float32),
             "surface_visible": self.surface_visible, "surface_segment": self.surface_segment,
             "pelvis": self.pelvis, "head_top": self.head_top, "velocity": self.velocity,
+            "reference_t": self.reference_t, "reference_position": self.reference_position,
+            "reference_velocity": self.reference_velocity, "contacts": self.contacts,
+            "onset": np.float64(self.onset),
             "metadata_json": np.array(json.dumps(self._metadata())),
         }
         fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".npz", dir=d)
@@ -262,12 +285,18 @@ class Recording:
         truth = np.full((len(si), 3), np.nan)
         truth[a["truth_index"]] = a["truth"]
         t = (lf.point_time_ns[si] - lf.package_timestamp_ns[0]) * 1e-9
+        sprint = {k: a[k] for k in _SPRINT_TRUTH if k in a}
+        if len(sprint) != len(_SPRINT_TRUTH):
+            sprint = sprint_truth(cfg)
         return cls(config=cfg, points=lf.points[si], times=t, reflectivity=lf.reflectivity[si], tag=lf.tag[si],
                    labels=a["labels"], truth=truth, segment=a["segment"], mixed=a["mixed"], stream_index=si,
                    n_packages=n_pk, t_ref=a["t_ref"], surfaces=a["surfaces"], surface_visible=a["surface_visible"],
                    surface_segment=a["surface_segment"], pelvis=a["pelvis"], head_top=a["head_top"],
                    velocity=a["velocity"], generation_seconds=float(md.get("generation_seconds", float("nan"))),
-                   lvx_path=str(lvx), metadata=md)
+                   lvx_path=str(lvx), metadata=md, reference_t=sprint["reference_t"],
+                   reference_position=sprint["reference_position"],
+                   reference_velocity=sprint["reference_velocity"], contacts=sprint["contacts"],
+                   onset=float(sprint["onset"]))
 
 
 def _from_arrays(cfg: SimConfig, out: dict, seconds: float) -> Recording:
@@ -280,7 +309,9 @@ def _from_arrays(cfg: SimConfig, out: dict, seconds: float) -> Recording:
                      n_packages=int(out["n_packages"]), t_ref=out["t_ref"], surfaces=out["surfaces"],
                      surface_visible=out["surface_visible"], surface_segment=out["surface_segment"],
                      pelvis=out["pelvis"], head_top=out["head_top"], velocity=out["velocity"],
-                     generation_seconds=seconds)
+                     generation_seconds=seconds, reference_t=out["reference_t"],
+                     reference_position=out["reference_position"], reference_velocity=out["reference_velocity"],
+                     contacts=out["contacts"], onset=float(out["onset"]))
     rec.metadata = rec._metadata()
     return rec
 

@@ -197,4 +197,26 @@ def simulate_arrays(config: SimConfig):
         "n_packages": n_packages, "t_ref": t_ref, "surfaces": surfaces, "surface_visible": visible,
         "surface_segment": seg_s.astype(np.int8), "pelvis": pos_ref[:, 0], "head_top": head_top,
         "velocity": w.kin.velocity(w.sprint_time(t_ref)),
+        **sprint_truth(cfg, w.kin),
     }
+
+
+REFERENCE_STEP_S = 0.01   # sampling of the body reference's true track
+
+
+def sprint_truth(cfg: SimConfig, kin: SprintKinematics | None = None) -> dict:
+    """What sprint analysis is checked against, in recording seconds and track axes: the body
+    reference's track and speed every 10 ms, and every foot contact that overlaps the run
+    (index, foot 0 left / 1 right, touchdown, toe-off, contact point x, y, z)."""
+    if kin is None:
+        kin = SprintKinematics(build_body(cfg.height), cfg.sprint)
+    n = int(round(cfg.duration / REFERENCE_STEP_S)) + 1
+    t_rec = np.arange(n) * REFERENCE_STEP_S
+    t_sp = t_rec + cfg.t_start
+    c = kin.contacts(cfg.t_start + cfg.duration, max(cfg.t_start - 1.0, 0.0))
+    keep = c["toe_off"] >= cfg.t_start
+    contacts = np.column_stack([c["index"][keep], c["foot"][keep], c["touchdown"][keep] - cfg.t_start,
+                                c["toe_off"][keep] - cfg.t_start, c["position"][keep]]).astype(np.float64)
+    return {"reference_t": t_rec, "reference_position": kin.reference_position(t_sp),
+            "reference_velocity": kin.velocity(t_sp), "contacts": contacts.reshape(-1, 7),
+            "onset": np.float64(0.0 - cfg.t_start)}
