@@ -321,8 +321,11 @@ def test_livox_csv_refusals(tmp_path):
 def test_plain_text(tmp_path):
     p = tmp_path / "a.txt"
     p.write_text("# comment\n1 2 3 0.5\n4 5 6 0.75\n")
-    r = read_text(p)
-    assert r.points.tolist() == [[1, 2, 3], [4, 5, 6]] and r.times.tolist() == [0.5, 0.75]
+    r = read_text(p)     # a 4th column without a name is no time: only a name or the user makes it one
+    assert r.points.tolist() == [[1, 2, 3], [4, 5, 6]] and not r.has_time and r.times.tolist() == [0, 0]
+    assert r.metadata["fields"]["c3"].tolist() == [0.5, 0.75]
+    r = read_text(p, time_column=3)
+    assert r.has_time and r.times.tolist() == [0.5, 0.75]
     q = tmp_path / "b.csv"
     q.write_text("stamp;px;py;pz;i\n1000;1;2;3;9\n2000;4;5;6;8\n")
     r = read_text(q, x="px", y=2, z="pz", time_column="stamp", time_unit="ms")

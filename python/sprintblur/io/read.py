@@ -9,6 +9,9 @@ from __future__ import annotations
 import inspect
 import os
 
+from . import options as _options
+
+from .limits import resolve as resolve_limits
 from .recording import PointRecording
 
 _EXT = {".lvx": "lvx", ".lvx2": "lvx2", ".las": "las", ".laz": "las", ".pcd": "pcd", ".ply": "ply",
@@ -67,11 +70,38 @@ def _readers():
             "npz": numpy_formats.read_npz, "livox_csv": livox_csv.read_livox_csv, "text": livox_csv.read_text}
 
 
+# Options every reader takes: the reading budget.
+_BUDGET = ("limits", "max_bytes")
+# Options of the text readers that the command line forwards; other readers refuse them by name.
+TEXT_OPTIONS = ("columns", "time_column", "time_unit")
+
+
+def _check_options(path, fmt, fn, options, extra=()):
+    params = [p for p in inspect.signature(fn).parameters if p != "path"]
+    bad = [k for k in options if k not in params and k not in extra]
+    if bad:
+        text = [k for k in bad if k in TEXT_OPTIONS]
+        if text:
+            raise ValueError(f"{path}: the {fmt} format takes no {', '.join(text)} option: its fields are named "
+                             f"by the file itself (only text and CSV files take columns, time_column, time_unit)")
+        raise ValueError(f"{path}: the {fmt} reader takes no option {', '.join(bad)} "
+                         f"(it takes: {', '.join(params) or 'none'})")
+
+
+def _budget(options):
+    """Fold ``max_bytes`` into one ``limits`` (resolved with the environment)."""
+    max_bytes = options.pop("max_bytes", None)
+    options["limits"] = resolve_limits(options.pop("limits", None), max_bytes=max_bytes)
+    return options
+
+
 def read(path, format: str | None = None, **options) -> PointRecording:
     """Read a point-cloud file into a PointRecording.
 
     format: force a reader (one of ``detect_format``'s names) instead of detecting it.
-    options: passed to that reader; an option it does not take is refused.
+    options: passed to that reader; an option it does not take is refused (ValueError). Every
+    reader takes ``limits`` (a ``sprintblur.io.limits.Limits`` or a dict of it) and ``max_bytes``,
+    the reading budget; see ``sprintblur.io.limits``.
     """
     path = os.fspath(path)
     fmt = format or detect_format(path)
@@ -79,12 +109,8 @@ def read(path, format: str | None = None, **options) -> PointRecording:
     if fmt not in readers:
         raise ValueError(f"unknown format {fmt!r} (known: {', '.join(readers)})")
     fn = readers[fmt]
-    params = inspect.signature(fn).parameters
-    bad = [k for k in options if k not in params]
-    if bad:
-        raise TypeError(f"the {fmt} reader takes no option {', '.join(bad)} "
-                        f"(it takes: {', '.join(p for p in params if p != 'path') or 'none'})")
-    rec = fn(path, **options)
+    _check_options(path, fmt, fn, options, extra=_BUDGET)
+    rec = fn(path, **_budget(options))
     ext = os.path.splitext(path)[1].lower()
     rec.metadata.setdefault("source", path)
     rec.metadata["detected"] = fmt
@@ -102,8 +128,15 @@ def iter_chunks(path, format: str | None = None, *, chunk_points: int = 1_000_00
     """
     path = os.fspath(path)
     fmt = format or detect_format(path)
-    if chunk_points < 1:
-        raise ValueError("chunk_points must be >= 1")
+    chunk_points = _options.count("chunk_points", chunk_points, allow_none=False, minimum=1)
+    streamed = {"lvx": ("lvx_reader", "iter_lvx"), "lvx2": ("lvx2", "iter_lvx2"), "las": ("las", "iter_las"),
+                "livox_csv": ("livox_csv", "iter_livox_csv"), "rosbag": ("rosbag", "iter_bag_recordings")}
+    if fmt in streamed:
+        import importlib
+
+        fn = getattr(importlib.import_module(f".{streamed[fmt][0]}", __package__), streamed[fmt][1])
+        _check_options(path, fmt, fn, options, extra=_BUDGET)
+        options = _budget(options)
     if fmt == "lvx":
         from .lvx_reader import iter_lvx
         # A Tele-15 frame of 50 ms holds about 12,000 points.
@@ -123,5 +156,8 @@ def iter_chunks(path, format: str | None = None, *, chunk_points: int = 1_000_00
         yield from iter_bag_recordings(path, chunk_messages=max(1, chunk_points // 24_000), **options)
     else:
         rec = read(path, format=fmt, **options)
-        for a in range(0, max(len(rec), 1), chunk_points):
+        if len(rec) == 0:
+            yield rec
+            return
+        for a in range(0, len(rec), chunk_points):
             yield rec.subset(slice(a, a + chunk_points))

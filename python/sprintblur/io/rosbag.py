@@ -14,12 +14,17 @@ structure; a message that does not match the check goes through rosbags' deseria
 from __future__ import annotations
 
 import os
+import sqlite3
+import struct
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
-from .recording import PointRecording
+from . import options
+from .limits import resolve
+from .recording import PointRecording, add_ns, float_seconds_to_ns, integer_ns
+from .rosbag_limits import DecompressionLimit, bounded
 
 CUSTOM_POINT_MSG = """uint32 offset_time
 float32 x
@@ -65,6 +70,51 @@ def typestore(ros2: bool):
     store = get_typestore(Stores.LATEST if ros2 else Stores.ROS1_NOETIC)
     store.register(livox_types())
     return store
+
+
+def _bag_errors():
+    """What rosbags (and the storage, YAML and decompression libraries under it) raise on a damaged
+    bag; translated into ValueError around the calls into rosbags only."""
+    from rosbags.highlevel import AnyReaderError
+    from rosbags.rosbag1 import ReaderError as Reader1Error
+    from rosbags.rosbag2 import ReaderError as Reader2Error
+    from rosbags.serde import SerdeError
+
+    errs = [AnyReaderError, Reader1Error, Reader2Error, SerdeError, sqlite3.Error, struct.error, KeyError,
+            IndexError, UnicodeDecodeError, EOFError, OSError, OverflowError, ValueError, TypeError,
+            AttributeError, RuntimeError, AssertionError, NotImplementedError, MemoryError]
+    try:
+        import apsw   # the SQLite binding rosbags' ROS 2 storage uses
+        errs.append(apsw.Error)
+    except ImportError:  # pragma: no cover - rosbags on the standard sqlite3
+        pass
+    try:
+        from rosbags.typesys import TypesysError
+        errs.append(TypesysError)
+    except ImportError:  # pragma: no cover - older rosbags
+        pass
+    return tuple(errs)
+
+
+def _check_compressed_files(path, limits):
+    """Refuse a ROS 2 bag whose zstd-compressed storage files announce more than the budget,
+    before rosbags inflates them into a temporary folder."""
+    p = Path(path)
+    if not p.is_dir():
+        return
+    try:
+        from backports import zstd
+    except ImportError:  # pragma: no cover - Python >= 3.14
+        from compression import zstd
+    for f in sorted(p.glob("*.zstd")):
+        with open(f, "rb") as fh:
+            head = fh.read(18)
+        try:
+            size = zstd.get_frame_info(head).decompressed_size
+        except (zstd.ZstdError, ValueError):
+            continue   # no readable frame header: rosbags' reading refuses it, bounded
+        if size is not None:
+            limits.check_bytes(path, f"the zstd-compressed bag file {f.name}", size)
 
 
 def _is_custom(msgtype: str) -> bool:
@@ -152,22 +202,25 @@ def _cloud2(msg, time_field, path):
         if a not in low:
             raise ValueError(f"{path}: PointCloud2 has no {a} field (fields: {', '.join(names)})")
     pts = np.stack([rec[low[a]].astype(np.float64) for a in "xyz"], axis=1)
-    stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+    stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
     tname = time_field if time_field is not None else next((low[t] for t in POINT_TIME_NAMES if t in low), None)
     if time_field is not None and time_field not in names:
         raise ValueError(f"{path}: PointCloud2 has no field {time_field!r}")
     if tname is None:
-        t_ns = np.full(n, stamp, np.int64)
+        t_ns = add_ns(stamp, np.zeros(n, np.int64), source=path, what="PointCloud2 header stamp")
         src = "header stamp"
     else:
         v = rec[tname]
+        if v.ndim != 1:
+            raise ValueError(f"{path}: PointCloud2 time field {tname} has count > 1")
+        what = f"PointCloud2 time field {tname}"
         if np.issubdtype(v.dtype, np.integer):
-            t = v.astype(np.int64)
+            t = integer_ns(v, source=path, what=what)
             absolute = n and int(v.max()) > 10 ** 17
-            t_ns = t if absolute else stamp + t
         else:
+            t = float_seconds_to_ns(v, source=path, what=what)
             absolute = n and float(np.max(v)) > 1e8
-            t_ns = np.rint(v.astype(np.float64) * 1e9).astype(np.int64) + (0 if absolute else stamp)
+        t_ns = t if absolute else add_ns(stamp, t, source=path, what="PointCloud2 header stamp")
         src = f"field {tname} ({'absolute' if absolute else 'offset from header stamp'})"
     extras = {}
     for key, cands in (("reflectivity", ("reflectivity", "intensity")), ("tag", ("tag",)), ("line", ("line", "ring"))):
@@ -226,17 +279,34 @@ def _choose(path, reader, topic):
     return [c for c in conns if c.topic == topics[0]]
 
 
-def iter_bag(path, *, topic=None, time_field=None, max_messages=None):
-    """Yield (topic, msgtype, points, time_ns, extras, time source) one message at a time."""
+def iter_bag(path, *, topic=None, time_field=None, max_messages=None, limits=None):
+    """Yield (topic, msgtype, points, time_ns, extras, time source) one message at a time.
+
+    limits: the reading budget (``sprintblur.io.limits``): every decompressed part (a zstd
+    file or message, an MCAP or ROS 1 chunk) stops at ``max_bytes``.
+    """
     path = os.fspath(path)
+    limits = resolve(limits)
+    max_messages = options.count("max_messages", max_messages)
     if not os.path.exists(path):
         raise FileNotFoundError(path)
+    errors = _bag_errors()
+    _check_compressed_files(path, limits)
+    reader = tmp = None
     try:
         reader, tmp = _open(path)
-        reader.open()
-    except ValueError:
-        raise
-    except Exception as e:  # rosbags raises its own error types for unreadable bags
+        with bounded(limits.max_bytes):
+            reader.open()
+    except DecompressionLimit as e:
+        _close(reader, tmp, errors)
+        raise ValueError(f"{path}: {e}") from None
+    except ValueError as e:
+        _close(reader, tmp, errors)
+        if str(e).startswith(path):
+            raise
+        raise ValueError(f"{path}: cannot open the bag ({type(e).__name__}: {e})") from None
+    except errors as e:
+        _close(reader, tmp, errors)
         raise ValueError(f"{path}: cannot open the bag ({type(e).__name__}: {e})") from None
     try:
         conns = _choose(path, reader, topic)
@@ -247,45 +317,63 @@ def iter_bag(path, *, topic=None, time_field=None, max_messages=None):
             if max_messages is not None and k >= max_messages:
                 return
             try:
-                conn, _, raw = next(messages)
+                with bounded(limits.max_bytes):
+                    conn, _, raw = next(messages)
             except StopIteration:
                 return
-            except Exception as e:   # a damaged bag fails inside rosbags' reader (index, chunk, SQL errors)
+            except DecompressionLimit as e:
+                raise ValueError(f"{path}: message {k}: {e}") from None
+            except errors as e:   # a damaged bag fails inside rosbags' reader (index, chunk, SQL errors)
                 raise ValueError(f"{path}: cannot read message {k} ({type(e).__name__}: {e})") from None
-            try:
-                if _is_custom(conn.msgtype):
-                    got = _custom_fast(raw, reader.is2)
-                    if got is None:
-                        got = _custom_slow(reader.deserialize(raw, conn.msgtype))
-                    _, timebase, p = got
-                    pts = np.stack([p[a].astype(np.float64) for a in "xyz"], axis=1)
-                    t_ns = timebase + p["offset_time"].astype(np.int64)
-                    extras = {k2: p[k2].copy() for k2 in ("reflectivity", "tag", "line")}
-                    yield conn.topic, conn.msgtype, pts, t_ns, extras, "timebase + offset_time"
-                else:
-                    msg = reader.deserialize(raw, conn.msgtype)
+            where = f"{path}: message {k} on {conn.topic}"
+            if _is_custom(conn.msgtype):
+                got = _custom_fast(raw, reader.is2)
+                if got is None:
+                    got = _custom_slow(_deserialize(reader, raw, conn.msgtype, where, errors))
+                _, timebase, p = got
+                pts = np.stack([p[a].astype(np.float64) for a in "xyz"], axis=1)
+                t_ns = add_ns(int(timebase), p["offset_time"].astype(np.int64), source=where,
+                              what="CustomMsg timebase")
+                extras = {k2: p[k2].copy() for k2 in ("reflectivity", "tag", "line")}
+                yield conn.topic, conn.msgtype, pts, t_ns, extras, "timebase + offset_time"
+            else:
+                msg = _deserialize(reader, raw, conn.msgtype, where, errors)
+                try:
                     pts, t_ns, extras, src = _cloud2(msg, time_field, path)
-                    yield conn.topic, conn.msgtype, pts, t_ns, extras, src
-            except ValueError as e:
-                if str(e).startswith(path):
-                    raise
-                raise ValueError(f"{path}: message {k} on {conn.topic}: {e}") from None
-            except Exception as e:  # a message rosbags cannot deserialize
-                raise ValueError(f"{path}: message {k} on {conn.topic} cannot be decoded "
-                                 f"({type(e).__name__}: {e})") from None
+                except ValueError as e:
+                    raise ValueError(f"{where}: {str(e)[len(path) + 2:] if str(e).startswith(path) else e}") from None
+                yield conn.topic, conn.msgtype, pts, t_ns, extras, src
     finally:
+        _close(reader, tmp, errors)
+
+
+def _deserialize(reader, raw, msgtype, where, errors):
+    try:
+        return reader.deserialize(raw, msgtype)
+    except errors as e:   # a message rosbags cannot deserialize
+        raise ValueError(f"{where} cannot be decoded ({type(e).__name__}: {e})") from None
+
+
+def _close(reader, tmp, errors):
+    if reader is not None:
         try:
             reader.close()
-        except Exception:   # closing a damaged bag must not hide the error that got us here
+        except errors:   # closing a damaged bag must not hide the error that got us here
             pass
-        if tmp is not None:
-            tmp.cleanup()
+    if tmp is not None:
+        tmp.cleanup()
 
 
-def read_bag(path, *, topic=None, time_field=None, max_messages=None) -> PointRecording:
-    """All point-cloud messages of one topic as one PointRecording (message order)."""
+def read_bag(path, *, topic=None, time_field=None, max_messages=None, limits=None) -> PointRecording:
+    """All point-cloud messages of one topic as one PointRecording (message order); limits: the
+    reading budget (``sprintblur.io.limits``), decompressed sizes and points."""
     path = os.fspath(path)
-    parts = list(iter_bag(path, topic=topic, time_field=time_field, max_messages=max_messages))
+    limits = resolve(limits)
+    parts, total = [], 0
+    for part in iter_bag(path, topic=topic, time_field=time_field, max_messages=max_messages, limits=limits):
+        total += len(part[2])
+        limits.check_points(path, f"the bag's point clouds (up to message {len(parts)})", total)
+        parts.append(part)
     if not parts:
         raise ValueError(f"{path}: the point-cloud topic has no messages")
     topic_name, msgtype = parts[0][0], parts[0][1]
@@ -305,11 +393,11 @@ def read_bag(path, *, topic=None, time_field=None, max_messages=None) -> PointRe
                           _is_custom(msgtype) else "unknown"}, metadata=meta, **extras)
 
 
-def iter_bag_recordings(path, *, topic=None, time_field=None, chunk_messages: int = 10):
+def iter_bag_recordings(path, *, topic=None, time_field=None, chunk_messages: int = 10, limits=None):
     """Yield PointRecordings of ``chunk_messages`` messages each, one message in memory at a time
     beyond the chunk. Times count from the first message's earliest point."""
-    if chunk_messages < 1:
-        raise ValueError("chunk_messages must be >= 1")
+    chunk_messages = options.count("chunk_messages", chunk_messages, allow_none=False, minimum=1)
+    limits = resolve(limits)
     origin, buf = None, []
 
     def emit(parts):
@@ -320,7 +408,7 @@ def iter_bag_recordings(path, *, topic=None, time_field=None, chunk_messages: in
                               metadata={"format": "rosbag", "topic": parts[0][0], "msgtype": parts[0][1],
                                         "time_origin_ns": origin, "time_source": parts[0][5]}, **extras)
 
-    for part in iter_bag(path, topic=topic, time_field=time_field):
+    for part in iter_bag(path, topic=topic, time_field=time_field, limits=limits):
         if origin is None:
             origin = int(part[3].min()) if len(part[3]) else 0
         buf.append(part)
