@@ -24,7 +24,7 @@ namespace sprintblur {
 
 inline constexpr double kCoordinateLimit = 1e7;
 inline constexpr double kRadiusLimit = 1e7;
-inline constexpr int kThreadLimit = 1024;
+inline constexpr int kThreadLimit = 4096;
 
 namespace limits_detail {
 inline std::string format(double v) {
