@@ -15,8 +15,15 @@ from . import __version__, commands
 EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
 
 
+class _Parser(argparse.ArgumentParser):
+    """Usage errors as one line on stderr (exit 2), like every other bad input."""
+
+    def error(self, message):
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="sprintblur",
         description="Remove sprint-induced motion blur from LiDAR point clouds of a runner.",
         epilog="Run 'sprintblur <command> --help' for a command's options and examples.")
@@ -39,10 +46,12 @@ def main(argv=None) -> int:
         return EXIT_BAD_INPUT
     try:
         return int(args.func(args) or 0)
-    except (ValueError, FileNotFoundError, FileExistsError, IsADirectoryError, PermissionError) as e:
+    except (ValueError, FileNotFoundError, FileExistsError, IsADirectoryError, NotADirectoryError,
+            PermissionError) as e:
         if args.traceback:
             raise
-        print(f"sprintblur {args.command}: error: {e}", file=sys.stderr)
+        text = " ".join(str(e).split()) or type(e).__name__   # one line, whatever the message holds
+        print(f"sprintblur {args.command}: error: {text}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print(f"sprintblur {args.command}: interrupted", file=sys.stderr)
@@ -50,7 +59,8 @@ def main(argv=None) -> int:
     except Exception as e:  # a failure while working: one line unless asked for more
         if args.traceback:
             raise
-        print(f"sprintblur {args.command}: failed: {type(e).__name__}: {e}", file=sys.stderr)
+        text = " ".join(str(e).split())
+        print(f"sprintblur {args.command}: failed: {type(e).__name__}: {text}", file=sys.stderr)
         return EXIT_FAILURE
 
 

@@ -5,16 +5,14 @@
 * Figs. 7-9: side, rear and front views of chosen frames, one row per method;
 * Tables I-III when a recognition evaluation is given, and the parameters used.
 
-The report is built in a temporary folder beside the target and moved into place at the end,
-so a failed run never leaves half a report; an existing report is replaced only on request.
+The report is built in a temporary folder beside the target and moved into place at the end
+(``io.atomic.output_folder``), so a failed or killed run never leaves half a report; an
+existing report is replaced only on request, and a folder holding other files never.
 """
 from __future__ import annotations
 
 import html
 import json
-import os
-import shutil
-import tempfile
 from pathlib import Path
 from typing import Mapping, Optional, Sequence
 
@@ -133,15 +131,16 @@ def _fmt(v) -> str:
 
 def write_report(out_dir, results: Mapping, show_frames: Optional[Sequence[int]] = None,
                  tables: Optional[Mapping[str, Sequence[Mapping]]] = None, truth_frames: Optional[Sequence] = None,
-                 notes: Sequence[str] = (), overwrite: bool = False) -> Path:
+                 notes: Sequence[str] = (), overwrite: bool = False, protect: Sequence = ()) -> Path:
     """Write the report for ``results`` (method name -> SequenceResult) into ``out_dir``.
 
     ``tables`` maps a title to a list of row dicts (e.g. Tables I-III); ``truth_frames``, when
-    given, adds each shown frame's ground-truth surface to its views.
+    given, adds each shown frame's ground-truth surface to its views. ``protect``: paths (the
+    input) that must not be inside the folder replaced.
     """
+    from .io.atomic import output_folder
+
     out_dir = Path(out_dir)
-    if out_dir.exists() and not overwrite:
-        raise FileExistsError(f"{out_dir} exists; pass overwrite=True (--overwrite) to replace it")
     if not results:
         raise ValueError("no results to report")
     ref = results.get("proposed") or next(iter(results.values()))
@@ -151,9 +150,8 @@ def write_report(out_dir, results: Mapping, show_frames: Optional[Sequence[int]]
     bad = [k for k in show_frames if not 0 <= k < n]
     if bad:
         raise ValueError(f"frames {bad} out of range: the run has {n} frames")
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
-    try:
+    with output_folder(out_dir, overwrite, protect, kind="report") as tmp:
+        tmp = Path(tmp)
         plot_displacement(ref, tmp / "fig2_displacement.png")
         plot_head(ref, tmp / "fig3_head.png")
         views = []
@@ -189,16 +187,4 @@ def write_report(out_dir, results: Mapping, show_frames: Optional[Sequence[int]]
                      "<p>Fitted curve: " + html.escape(json.dumps(meta["curve"], default=float)) + "</p>"
                      "<p>Per-frame values: <a href='parameters.csv'>parameters.csv</a></p></body></html>")
         (tmp / "index.html").write_text("\n".join(parts))
-        os.chmod(tmp, 0o755)
-        if out_dir.exists():
-            old = out_dir.with_name(f".{out_dir.name}.old")
-            shutil.rmtree(old, ignore_errors=True)
-            out_dir.rename(old)
-            tmp.rename(out_dir)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            tmp.rename(out_dir)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return out_dir

@@ -413,9 +413,16 @@ def test_cli_evaluate_modelnet_and_frames(tmp_path, capsys, test_split):
     persons = test_split.points[test_split.labels == CLASSES.index("person")][:4]
     np.savez(tmp_path / "f.npz", **{f"proposed/{i}": p for i, p in enumerate(persons)},
              **{f"none/{i}": p[:, [1, 2, 0]] for i, p in enumerate(persons)})
-    assert main(["evaluate", "--frames", str(tmp_path / "f.npz"), "--repeats", "2", "--out", str(tmp_path)]) == 0
+    assert main(["evaluate", "--frames", str(tmp_path / "f.npz"), "--repeats", "2", "--out", str(tmp_path / "t")]) == 0
     out = capsys.readouterr().out
-    assert "Table I" in out and (tmp_path / "recognition_table1.csv").exists()
+    assert "Table I" in out and (tmp_path / "t" / "recognition_table1.csv").exists()
+    # The tables of an earlier run are replaced only on request; a folder of other files never.
+    assert main(["evaluate", "--frames", str(tmp_path / "f.npz"), "--repeats", "2", "--out", str(tmp_path / "t")]) == 2
+    assert "overwrite" in capsys.readouterr().err
+    assert main(["evaluate", "--frames", str(tmp_path / "f.npz"), "--repeats", "2", "--out", str(tmp_path / "t"),
+                 "--overwrite"]) == 0
+    assert main(["evaluate", "--frames", str(tmp_path / "f.npz"), "--out", str(tmp_path)]) == 2
+    assert "did not write" in capsys.readouterr().err
     np.savez(tmp_path / "bad.npz", oops=persons[0])
     assert main(["evaluate", "--frames", str(tmp_path / "bad.npz")]) == 2
     assert "method" in capsys.readouterr().err

@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 
+from sprintblur.io.atomic import MANIFEST
 from sprintblur.pipeline import process_sequence
 from sprintblur.report import write_report
 from sprintblur.synthetic import runner_stream
@@ -18,7 +19,7 @@ def test_report_files(tmp_path, results):
     out = write_report(tmp_path / "rep", results, show_frames=[3, 20],
                        tables={"Table I": [{"method": "proposed", "accuracy": 0.5}]}, notes=["a note"])
     names = sorted(p.name for p in out.iterdir())
-    assert names == sorted(["fig2_displacement.png", "fig3_head.png", "fig3_head_thresholds.png", "index.html",
+    assert names == sorted([MANIFEST, "fig2_displacement.png", "fig3_head.png", "fig3_head_thresholds.png", "index.html",
                             "parameters.csv", "parameters.json", "views_frame_003.png", "views_frame_020.png"])
     for p in out.glob("*.png"):
         assert p.read_bytes()[:8] == PNG_MAGIC and p.stat().st_size > 5000
@@ -30,14 +31,37 @@ def test_report_files(tmp_path, results):
 
 def test_report_refuses_to_overwrite_and_replaces_on_request(tmp_path, results):
     target = tmp_path / "rep"
+    write_report(target, results, show_frames=[3])
+    first = sorted(p.name for p in target.iterdir())
+    assert "views_frame_003.png" in first and MANIFEST in first
+    with pytest.raises(FileExistsError, match="overwrite"):
+        write_report(target, results)
+    write_report(target, results, show_frames=[5], overwrite=True)
+    names = sorted(p.name for p in target.iterdir())
+    assert "views_frame_005.png" in names and "views_frame_003.png" not in names  # the old set is gone whole
+    assert [p.name for p in tmp_path.iterdir()] == ["rep"]  # no temporary folders left
+
+
+def test_report_never_replaces_a_folder_with_files_it_did_not_write(tmp_path, results):
+    target = tmp_path / "rep"
     target.mkdir()
     (target / "mine.txt").write_text("keep me")
-    with pytest.raises(FileExistsError):
-        write_report(target, results)
-    assert (target / "mine.txt").read_text() == "keep me"
-    write_report(target, results, overwrite=True)
-    assert not (target / "mine.txt").exists() and (target / "index.html").exists()
-    assert [p.name for p in tmp_path.iterdir()] == ["rep"]  # no temporary folders left
+    for overwrite in (False, True):
+        with pytest.raises(ValueError, match="did not write"):
+            write_report(target, results, overwrite=overwrite)
+    assert [p.name for p in target.iterdir()] == ["mine.txt"]
+    # A file added to an earlier report makes it the user's folder too.
+    write_report(tmp_path / "r2", results, show_frames=[1])
+    (tmp_path / "r2" / "notes.txt").write_text("mine")
+    with pytest.raises(ValueError, match="notes.txt"):
+        write_report(tmp_path / "r2", results, overwrite=True)
+    assert (tmp_path / "r2" / "notes.txt").read_text() == "mine"
+    # An empty folder is taken as it is; the input is never inside the folder replaced.
+    (tmp_path / "empty").mkdir()
+    write_report(tmp_path / "empty", results, show_frames=[1])
+    assert (tmp_path / "empty" / "index.html").exists()
+    with pytest.raises(ValueError, match="input"):
+        write_report(tmp_path / "empty", results, overwrite=True, protect=[tmp_path / "empty" / "index.html"])
 
 
 def test_report_bad_frames_leave_nothing(tmp_path, results):

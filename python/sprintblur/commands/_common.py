@@ -2,8 +2,13 @@
 from __future__ import annotations
 
 import argparse
+import inspect
+import math
+import os
 
 from ..config import ChainConfig
+
+TIME_UNITS = ("s", "ms", "us", "ns")
 
 
 def add_input_options(p: argparse.ArgumentParser) -> None:
@@ -19,34 +24,117 @@ def add_input_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", metavar="JSON", help="chain parameters (see 'sprintblur info' for the names)")
     p.add_argument("--strict-frames", action="store_true",
                    help="fail on frames with too few runner points instead of skipping them")
+    p.add_argument("--allow-implausible", action="store_true",
+                   help="keep a runner track beyond what a sprinter can do (speed, jumps, r_t, y_t, z_t) "
+                        "with a warning, instead of refusing it")
+    t = p.add_argument_group("text input (CSV/TXT)")
+    t.add_argument("--columns", metavar="NAMES",
+                   help="the columns in order, comma-separated ('x,y,z,intensity,' : an empty name is "
+                        "ignored), or numbered ('x=0,y=1,z=2,time=3')")
+    t.add_argument("--time-column", metavar="NAME|INDEX", help="the column that holds the point time")
+    t.add_argument("--time-unit", choices=TIME_UNITS, help="unit of the time column (default s)")
+
+
+def reader_options(args) -> dict:
+    """The text-reader keywords the user gave, as strings (the reader parses them)."""
+    opts = {}
+    for attr in ("columns", "time_column", "time_unit"):
+        v = getattr(args, attr, None)
+        if v is not None:
+            opts[attr] = v
+    return opts
+
+
+def check_input_file(path, what: str = "recording file", folder_ok: bool = False) -> str:
+    """A clear refusal for an input that is missing, unreadable or (unless ``folder_ok``: a
+    ROS 2 bag is a folder) a folder."""
+    path = os.fspath(path)
+    if not os.path.lexists(path):
+        raise ValueError(f"{path}: no such file")
+    if os.path.isdir(path):
+        if not folder_ok:
+            raise ValueError(f"{path} is a folder, not a {what}")
+    elif not os.path.isfile(path):
+        raise ValueError(f"{path} is not a regular file")
+    if not os.access(path, os.R_OK):
+        raise ValueError(f"{path}: not readable (permission denied)")
+    return path
+
+
+def read_input(args):
+    """The recording named on the command line, with the reader options the user gave."""
+    from ..io.read import read
+
+    path = check_input_file(args.input, folder_ok=True)
+    opts = reader_options(args)
+    try:
+        return read(path, format=args.input_format, **opts)
+    except TypeError as e:
+        if opts and "option" in str(e):   # an option this format's reader does not take
+            raise ValueError(f"{path}: {e}") from None
+        raise
+
+
+def parse_lane_box(text):
+    try:
+        v = [float(x) for x in text.split(",")]
+    except ValueError:
+        raise ValueError(f"--lane-box must be six numbers, got {text!r}") from None
+    if len(v) != 6:
+        raise ValueError(f"--lane-box must be six numbers, got {len(v)}")
+    if not all(math.isfinite(x) for x in v) or not (v[0] < v[1] and v[2] < v[3] and v[4] < v[5]):
+        raise ValueError(f"--lane-box must be finite X0,X1,Y0,Y1,Z0,Z1 with X0 < X1, Y0 < Y1, Z0 < Z1, got {text!r}")
+    return v
 
 
 def chain_config(args) -> ChainConfig:
-    cfg = ChainConfig.from_file(args.config) if args.config else ChainConfig()
+    if args.config:
+        path = check_input_file(args.config, "JSON file")
+        try:
+            cfg = ChainConfig.from_file(path)
+        except UnicodeDecodeError:
+            raise ValueError(f"--config {path}: not a UTF-8 JSON file") from None
+        except TypeError as e:
+            raise ValueError(f"--config {path}: {e}") from None
+    else:
+        cfg = ChainConfig()
     return cfg.replace(drop_sparse_frames=not args.strict_frames)
+
+
+def _run_chain(run_chain, *args, check_plausible=True, **kw):
+    if "check_plausible" in inspect.signature(run_chain).parameters:
+        kw["check_plausible"] = check_plausible
+    return run_chain(*args, **kw)
+
+
+def early_checks(args) -> None:
+    """Everything that can be refused before the work starts: the input, options, the config."""
+    check_input_file(args.input, folder_ok=True)
+    if args.mount:
+        from ..mounting import Mounting
+
+        Mounting.parse(args.mount)
+    if args.lane_box:
+        parse_lane_box(args.lane_box)
+    chain_config(args)
 
 
 def load_and_run(args, methods):
     from ..extraction import ExtractionConfig
-    from ..io.read import read
     from ..mounting import Mounting
     from ..runner_job import recording_to_track, run_chain
 
-    rec = read(args.input, format=args.input_format)
+    early_checks(args)
+    rec = read_input(args)
     if len(rec) == 0:
         raise ValueError(f"{args.input}: the file holds no points")
     mount = Mounting.parse(args.mount) if args.mount else None
     pts, t, mount = recording_to_track(rec, mount, sensor_axes=not args.track_axes)
     extraction = None
     if args.lane_box:
-        try:
-            v = [float(x) for x in args.lane_box.split(",")]
-        except ValueError:
-            raise ValueError(f"--lane-box must be six numbers, got {args.lane_box!r}") from None
-        if len(v) != 6:
-            raise ValueError(f"--lane-box must be six numbers, got {len(v)}")
+        v = parse_lane_box(args.lane_box)
         extraction = ExtractionConfig(lane_box=((v[0], v[1]), (v[2], v[3]), (v[4], v[5])))
-    job = run_chain(pts, t, methods, chain_config(args), extract=not args.no_extract, extraction=extraction,
-                    t0=float(t.min()))
+    job = _run_chain(run_chain, pts, t, methods, chain_config(args), extract=not args.no_extract,
+                     extraction=extraction, t0=float(t.min()), check_plausible=not args.allow_implausible)
     job.mounting = mount
     return rec, job

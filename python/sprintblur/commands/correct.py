@@ -8,7 +8,7 @@ import numpy as np
 from ..config import METHODS
 from ._common import add_input_options, load_and_run
 
-OUTPUT_FORMATS = ("pcd", "ply", "las", "csv", "npz")
+OUTPUT_FORMATS = ("pcd", "ply", "las", "laz", "csv", "npz")
 
 
 def register(sub) -> None:
@@ -32,9 +32,30 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
+def check_output(args) -> None:
+    """Refuse an output that may not be written before any work is done."""
+    import os
+
+    from ..io.atomic import check_output_folder, check_target
+    from ..io.writers import _format_of
+
+    if args.one_file and args.format is None:
+        try:
+            _format_of(args.output, None)
+        except ValueError:
+            raise ValueError(f"{args.output}: cannot tell the output format from the extension; "
+                             f"pass --format ({', '.join(OUTPUT_FORMATS)})") from None
+        base = os.path.splitext(args.output)[0] + ".frames"
+        for path in (args.output, base + ".csv", base + ".json"):
+            check_target(path, args.overwrite, [args.input])
+    else:
+        check_output_folder(args.output, args.overwrite, [args.input])
+
+
 def run(args) -> int:
     from ..io.writers import write_frames
 
+    check_output(args)
     rec, job = load_and_run(args, [args.method])
     result = job.results[args.method]
     fmt = args.format or (None if args.one_file else "pcd")

@@ -27,14 +27,17 @@ def register(sub) -> None:
         epilog="examples:\n  sprintblur demo\n  sprintblur demo --out /tmp/demo --no-recognition")
     p.add_argument("--out", default="sprintblur-demo", help="report folder (default ./sprintblur-demo)")
     p.add_argument("--overwrite", action="store_true",
-                   help="replace the report folder even if it does not hold an earlier sprintblur report")
+                   help="accepted for symmetry: an earlier report in --out is replaced anyway; a folder "
+                        "holding other files is never replaced")
     p.add_argument("--no-recognition", action="store_true", help="skip the PointNet++ evaluation")
     p.add_argument("--repeats", type=int, default=5, help="recognition repeats with different sampling seeds")
     p.set_defaults(func=run)
 
 
-def _is_our_report(path: Path) -> bool:
-    return (path / "index.html").is_file() and (path / "parameters.json").is_file()
+def _is_our_output(path: Path) -> bool:
+    from ..io.atomic import folder_state
+
+    return folder_state(path)[0] == "ours"
 
 
 def _geometry(rec, result, mask):
@@ -54,10 +57,14 @@ def run(args) -> int:
     from ..report import write_report
     from ..sim import default_recording
 
+    from ..io.atomic import check_output_folder
+
     out = Path(args.out)
-    overwrite = args.overwrite or (out.exists() and _is_our_report(out))
-    if out.exists() and not overwrite:
-        raise FileExistsError(f"{out} exists and is not an earlier sprintblur report; use --overwrite or --out")
+    # The main job replaces its own earlier report; anything else in the folder stops it here.
+    overwrite = args.overwrite or _is_our_output(out)
+    check_output_folder(out, overwrite)
+    if args.repeats < 1:
+        raise ValueError(f"--repeats must be >= 1, got {args.repeats}")
     t0 = time.perf_counter()
     rec = default_recording()
     print(f"input: built-in recording, simulated Livox Tele-15 10 m behind the start, "

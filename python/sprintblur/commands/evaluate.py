@@ -12,8 +12,10 @@ EPILOG = """examples:
 
 Frames are sampled (or padded) to 1,024 points, centred and scaled into the unit sphere and
 classified; a method's accuracy is the share of frames classified 'person', mean and standard
-deviation over --repeats sampling seeds. Tables are printed and written atomically as
-<out>/recognition_table{1,2,3}.csv and <out>/recognition_tables.md.
+deviation over --repeats sampling seeds. Tables are printed and, with --out, published
+together as the folder <out> (recognition_table{1,2,3}.csv, recognition_tables.md).
+Weights files are read with torch.load(weights_only=True): one holding anything else than
+tensors and plain data is refused, and nothing in it runs.
 """
 
 
@@ -44,14 +46,33 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="first sampling seed (default: %(default)s)")
     p.add_argument("--no-metrics", action="store_true", help="leave out the geometric metrics columns")
     p.add_argument("--out", default=None, help="folder for the CSV and Markdown tables (default: none written)")
+    p.add_argument("--overwrite", action="store_true", help="replace the tables of an earlier run in --out")
     p.add_argument("--modelnet", nargs="?", const="", default=None, metavar="ROOT",
                    help="instead: accuracy on a ModelNet test split (ROOT, or $SPRINTBLUR_MODELNET)")
+
+
+def _check(args) -> None:
+    """Options refused before the model is loaded or anything is run."""
+    from ..io.atomic import check_output_folder
+    from ._common import check_input_file
+
+    if args.repeats < 1:
+        raise ValueError(f"--repeats must be >= 1, got {args.repeats}")
+    if args.up not in ("x", "y", "z", "-x", "-y", "-z"):
+        raise ValueError(f"--up must be one of x, y, z, -x, -y, -z, got {args.up!r}")
+    if args.weights is not None:
+        check_input_file(args.weights, "weights file")
+    if args.frames:
+        check_input_file(args.frames, ".npz file")
+    if args.out:
+        check_output_folder(args.out, args.overwrite, [p for p in (args.weights, args.frames) if p])
 
 
 def run(args) -> int:
     from ..recognition import evaluate as ev
     from ..recognition import tables
 
+    _check(args)
     model, classes = ev.load_model(args.weights)
     if args.modelnet is not None:
         rep = ev.evaluate_modelnet(model, classes, data=args.modelnet or None)
@@ -71,8 +92,15 @@ def run(args) -> int:
                                        with_metrics=not args.no_metrics)
     sys.stdout.write(tables.to_text(result))
     if args.out:
-        for p in tables.write_tables(result, args.out):
-            print(f"wrote {p}")
+        import os
+
+        from ..io.atomic import output_folder
+
+        with output_folder(args.out, args.overwrite, [p for p in (args.weights, args.frames) if p],
+                           kind="recognition tables") as tmp:
+            names = [p.name for p in tables.write_tables(result, tmp)]
+        for name in names:
+            print(f"wrote {os.path.join(args.out, name)}")
     return 0
 
 

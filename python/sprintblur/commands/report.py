@@ -18,7 +18,8 @@ def register(sub) -> None:
     add_input_options(p)
     p.add_argument("-o", "--output", required=True, help="report folder")
     p.add_argument("--frames", help="comma-separated frame numbers to draw (default: three across the run)")
-    p.add_argument("--overwrite", action="store_true", help="replace an existing report folder")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace an earlier report in that folder (a folder holding other files is never replaced)")
     p.set_defaults(func=run)
 
 
@@ -26,17 +27,24 @@ def parse_frames(text):
     if not text:
         return None
     try:
-        return [int(v) for v in text.split(",")]
+        frames = [int(v) for v in text.split(",")]
     except ValueError:
         raise ValueError(f"--frames must be comma-separated integers, got {text!r}") from None
+    if any(k < 0 for k in frames):
+        raise ValueError(f"--frames must be frame numbers >= 0, got {text!r}")
+    return frames
 
 
 def run(args) -> int:
     from ..report import write_report
     from ._common import load_and_run
 
+    from ..io.atomic import check_output_folder
+
     frames = parse_frames(args.frames)
+    check_output_folder(args.output, args.overwrite, [args.input])
     rec, job = load_and_run(args, ["none", "sor", "previous", "proposed"])
-    out = write_report(args.output, job.results, show_frames=frames, notes=job.notes, overwrite=args.overwrite)
+    out = write_report(args.output, job.results, show_frames=frames, notes=job.notes, overwrite=args.overwrite,
+                       protect=[args.input])
     print(f"report written to {out}/index.html")
     return 0

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
 
 EPILOG = """examples:
@@ -26,7 +27,9 @@ def register(sub) -> None:
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument("--out", type=Path, help="folder to write recording.lvx and recording.truth.npz into")
     where.add_argument("--default", action="store_true", help="generate or reuse the cached default recording")
-    p.add_argument("--overwrite", action="store_true", help="replace files already in --out")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace an earlier simulated recording in --out (and figures in --figures); a folder "
+                        "holding other files is never replaced")
     p.add_argument("--frames", type=int, default=None, help="number of 50 ms frames (default 106)")
     p.add_argument("--seed", type=int, default=None, help="random seed (default 0)")
     p.add_argument("--t-start", type=float, default=None, help="sprint time of the first frame (s, default 0)")
@@ -56,9 +59,11 @@ def _overrides(args) -> dict:
     for attr, key in pairs:
         v = getattr(args, attr)
         if v is not None:
+            if isinstance(v, float) and not math.isfinite(v):
+                raise ValueError(f"--{attr.replace('_', '-')} must be a finite number, got {v}")
             kw[key] = v
     if args.sensor_distance is not None:
-        if args.sensor_distance <= 0:
+        if not args.sensor_distance > 0 or not math.isfinite(args.sensor_distance):
             raise ValueError("--sensor-distance must be positive")
         kw["sensor__x"] = -float(args.sensor_distance)
     if args.no_background:
@@ -67,10 +72,13 @@ def _overrides(args) -> dict:
 
 
 def run(args) -> int:
+    from ..io.atomic import check_output_folder, output_folder
     from ..sim import SimConfig, default_recording, simulate
     from ..sim.cache import recording_dir
 
     kw = _overrides(args)
+    if args.figures is not None:
+        check_output_folder(args.figures, args.overwrite)
     if args.default:
         if kw:
             raise ValueError("--default takes no simulation options (it is the fixed default run)")
@@ -78,13 +86,13 @@ def run(args) -> int:
         folder = recording_dir(SimConfig().key())
     else:
         folder = args.out
-        if folder.exists() and not folder.is_dir():
-            raise ValueError(f"--out {folder} exists and is not a folder")
-        for name in ("recording.lvx", "recording.truth.npz"):
-            if (folder / name).exists() and not args.overwrite:
-                raise FileExistsError(f"{folder / name} exists; pass --overwrite to replace it")
+        check_output_folder(folder, args.overwrite)
+        if args.figures is not None and Path(args.figures).resolve() == Path(folder).resolve():
+            raise ValueError("--figures must be another folder than --out")
         rec = simulate(**kw)
-        rec.save(folder, overwrite=args.overwrite)
+        # The recording and its sidecar appear together or not at all.
+        with output_folder(folder, args.overwrite, kind="simulated recording") as tmp:
+            rec.save(tmp)
     counts = rec.runner_counts()
     h = rec.n_frames // 2
     summary = {
@@ -95,7 +103,10 @@ def run(args) -> int:
     }
     if args.figures is not None:
         from ..sim.figures import make_figures
-        summary["figures"] = [str(p) for p in make_figures(rec, args.figures)]
+
+        with output_folder(args.figures, args.overwrite, kind="simulation figures") as tmp:
+            names = [Path(p).relative_to(tmp) for p in make_figures(rec, tmp)]
+        summary["figures"] = [str(Path(args.figures) / n) for n in names]
     if args.evaluate:
         from ..sim.evaluate import evaluate, frames_of
         frames = frames_of(rec, "region")

@@ -53,6 +53,10 @@ class TrainConfig:
             raise ValueError("need lr > 0, weight_decay >= 0 and 0 < lr_gamma <= 1")
         if self.precision not in ("fp32", "bf16"):
             raise ValueError(f"precision must be 'fp32' or 'bf16', got {self.precision!r}")
+        if not 0 <= self.threads <= 4096:
+            raise ValueError(f"threads must be in 0..4096 (0 = torch's default), got {self.threads}")
+        if not self.stop_after_minutes >= 0:
+            raise ValueError(f"stop_after_minutes must be >= 0, got {self.stop_after_minutes}")
         if self.num_points < 512:
             raise ValueError(f"num_points must be >= 512 (the first layer samples 512), got {self.num_points}")
 
