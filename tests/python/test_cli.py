@@ -15,7 +15,10 @@ def test_demo_runs_and_reports(capsys, tmp_path):
     assert main(["demo", "--out", str(out_dir), "--no-recognition"]) == 0
     other = tmp_path / "mine"
     other.mkdir()
+    (other / "notes.txt").write_text("mine")
     assert main(["demo", "--out", str(other), "--no-recognition"]) == 2
+    assert main(["demo", "--out", str(other), "--no-recognition", "--overwrite"]) == 2
+    assert [p.name for p in other.iterdir()] == ["notes.txt"]
 
 
 def test_no_command_is_usage_error(capsys):
@@ -82,3 +85,102 @@ def test_errors_are_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("sprintblur info: error:")
     assert main(["correct", str(tmp_path / "missing.lvx"), "-o", str(tmp_path / "o")]) == 2
+
+
+def _one_line_exit_2(capsys, argv, *words):
+    try:
+        code = main(argv)
+    except SystemExit as e:   # argparse's own refusals
+        code = e.code
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2, (argv, err)
+    assert len(err) == 1 and err[0].startswith("sprintblur "), (argv, err)
+    for w in words:
+        assert w in err[0], (argv, err)
+
+
+def test_bad_inputs_exit_2_with_one_line(tmp_path, capsys):
+    src = _scene_file(tmp_path)
+    (tmp_path / "bad.json").write_text("{not json")
+    (tmp_path / "list.json").write_text("[1, 2]")
+    (tmp_path / "unknown.json").write_text('{"no_such_parameter": 1}')
+    (tmp_path / "file.txt").write_text("a file")
+    (tmp_path / "dir").mkdir()
+    o = str(tmp_path / "o")
+    cases = [
+        (["correct", str(src), "-o", str(tmp_path / "file.txt")], "not a folder"),   # directory mode onto a file
+        (["correct", str(tmp_path / "missing.npz"), "-o", o], "no such file"),
+        (["correct", str(tmp_path / "dir"), "-o", o], "dir"),
+        (["correct", str(src), "-o", o, "--config", str(tmp_path / "bad.json")], "JSON"),
+        (["correct", str(src), "-o", o, "--config", str(tmp_path / "list.json")], "JSON object"),
+        (["correct", str(src), "-o", o, "--config", str(tmp_path / "unknown.json")], "no_such_parameter"),
+        (["correct", str(src), "-o", o, "--config", str(tmp_path / "none.json")], "no such file"),
+        (["correct", str(src), "-o", o, "--config", str(tmp_path / "dir")], "folder"),
+        (["correct", str(src), "-o", o, "--mount", "1,2"], "mounting"),
+        (["correct", str(src), "-o", o, "--lane-box", "0,1,a,1,0,1"], "--lane-box"),
+        (["correct", str(src), "-o", o, "--lane-box", "0,1,0,1,2,1"], "--lane-box"),
+        (["correct", str(src), "-o", o, "--lane-box", "0,nan,0,1,0,1"], "--lane-box"),
+        (["correct", str(src), "-o", o, "--columns", "x=one"], "--columns"),
+        (["correct", str(src), "-o", o, "--columns", "x,y,z"], "columns"),   # not a text file
+        (["correct", str(src), "-o", o, "--time-unit", "days"], "invalid choice"),
+        (["correct", str(src), "-o", str(tmp_path / "all.xyz"), "--one-file"], "--format"),
+        (["report", str(src), "-o", o, "--frames", "1,-2"], "--frames"),
+        (["simulate", "--out", o, "--frames", "0"], "n_frames"),
+        (["simulate", "--out", o, "--v-max", "nan"], "finite"),
+        (["simulate", "--out", o, "--sensor-distance", "-1"], "positive"),
+        (["simulate", "--out", str(tmp_path / "file.txt")], "not a folder"),
+        (["simulate", "--out", o, "--seed", "x"], "invalid int"),
+        (["evaluate", "--repeats", "0"], "--repeats"),
+        (["evaluate", "--up", "w"], "--up"),
+        (["evaluate", "--frames", str(tmp_path / "missing.npz")], "no such file"),
+        (["evaluate", "--frames", str(tmp_path / "file.txt")], "npz"),
+        (["train", "--threads", str(2 ** 40), "--out", o], "threads"),
+        (["train", "--epochs", "0", "--out", o], "epochs"),
+        (["info", str(tmp_path / "missing.lvx")], "no such file"),
+        (["demo", "--out", str(tmp_path / "file.txt")], "not a folder"),
+    ]
+    for argv, word in cases:
+        _one_line_exit_2(capsys, argv, word)
+    assert not (tmp_path / "o").exists()
+    assert (tmp_path / "file.txt").read_text() == "a file"
+
+
+def test_text_columns_and_time_options_reach_the_reader(tmp_path, capsys):
+    import numpy as np
+
+    from sprintblur.synthetic import runner_stream
+
+    p, t = runner_stream(duration=1.0, seed=2)
+    path = tmp_path / "runner.csv"
+    # A Livox-style export: no header, every row ends with the delimiter, time in ms.
+    with open(path, "w") as f:
+        for row in np.column_stack([p, np.full(len(p), 9.0), t * 1e3]):
+            f.write("%.6f,%.6f,%.6f,%d,%.6f,\n" % tuple(row))
+    base = ["correct", str(path), "--track-axes", "--no-extract", "--format", "npz"]
+    assert main(base + ["-o", str(tmp_path / "a"), "--columns", "x,y,z,intensity,t,", "--time-column", "t",
+                        "--time-unit", "ms"]) == 0
+    assert main(base + ["-o", str(tmp_path / "b"), "--columns", "x=0,y=1,z=2,time=4", "--time-unit", "ms"]) == 0
+    assert main(base + ["-o", str(tmp_path / "c"), "--time-column", "4", "--time-unit", "ms"]) == 0
+    capsys.readouterr()
+    a, b, c = (sorted((tmp_path / d).glob("frame_*.npz")) for d in "abc")
+    assert len(a) == len(b) == len(c) == 20
+    from sprintblur.io.read import read
+
+    for fa, fb, fc in zip(a, b, c):
+        pa, pb, pc = read(fa).points, read(fb).points, read(fc).points
+        np.testing.assert_array_equal(pa, pb)
+        np.testing.assert_array_equal(pa, pc)
+    # Without a time column every time is 0: refused with the cause, not a wrong answer.
+    _one_line_exit_2(capsys, base + ["-o", str(tmp_path / "d")], "time")
+
+
+def test_help_imports_no_torch():
+    code = "import sys; from sprintblur.cli import build_parser; build_parser(); print('torch' in sys.modules)"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0 and r.stdout.strip() == "False", r.stderr
+    for cmd in ([], ["correct"], ["report"], ["simulate"], ["evaluate"], ["train"], ["info"], ["demo"]):
+        r = subprocess.run([sys.executable, "-c", "import sys\nimport sprintblur.cli as c\n"
+                            "try:\n c.main(sys.argv[1:])\nexcept SystemExit: pass\n"
+                            "print('torch' in sys.modules, file=sys.stderr)", *cmd, "--help"],
+                           capture_output=True, text=True)
+        assert r.returncode == 0 and "usage:" in r.stdout and r.stderr.strip() == "False", (cmd, r.stderr)

@@ -35,13 +35,33 @@ def add_input_options(p: argparse.ArgumentParser) -> None:
     t.add_argument("--time-unit", choices=TIME_UNITS, help="unit of the time column (default s)")
 
 
+def _numbered_columns(text: str):
+    """'x=0,y=1,z=2,time=3' -> {'x': 0, ...}; a plain name list stays a string for the reader."""
+    items = [c.strip() for c in text.split(",") if c.strip()]
+    if not items or not any("=" in c for c in items):
+        return text
+    spec = {}
+    for item in items:
+        name, sep, idx = item.partition("=")
+        name, idx = name.strip(), idx.strip()
+        if not sep or not name or not idx.isdigit():
+            raise ValueError(f"--columns: numbered columns are NAME=INDEX with INDEX >= 0, got {item!r}")
+        if name in spec:
+            raise ValueError(f"--columns: {name!r} given twice")
+        spec[name] = int(idx)
+    return spec
+
+
 def reader_options(args) -> dict:
-    """The text-reader keywords the user gave, as strings (the reader parses them)."""
+    """The text-reader keywords the user gave (names as the reader takes them, numbers as int)."""
     opts = {}
-    for attr in ("columns", "time_column", "time_unit"):
-        v = getattr(args, attr, None)
-        if v is not None:
-            opts[attr] = v
+    if getattr(args, "columns", None) is not None:
+        opts["columns"] = _numbered_columns(args.columns)
+    tc = getattr(args, "time_column", None)
+    if tc is not None:
+        opts["time_column"] = int(tc) if tc.strip().isdigit() else tc
+    if getattr(args, "time_unit", None) is not None:
+        opts["time_unit"] = args.time_unit
     return opts
 
 
