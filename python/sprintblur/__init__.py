@@ -22,6 +22,7 @@ _LAZY = {
     "default_recording": ("sprintblur.sim", "default_recording"),
     "extract_runner": ("sprintblur.extraction", "extract_runner"),
     "write_report": ("sprintblur.report", "write_report"),
+    "analyze_sprint": ("sprintblur.sprint", "analyze_sprint"),
 }
 
 

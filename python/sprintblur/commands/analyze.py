@@ -1,0 +1,74 @@
+"""``sprintblur analyze``: the sprint figures a coach reads (model, splits, force-velocity
+profile, steps, posture) as profile.json, CSV, plots and an HTML page."""
+from __future__ import annotations
+
+import argparse
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "analyze", help="sprint analysis: onset, MSS, tau, splits, force-velocity profile, steps",
+        description="Finds the runner, follows a stable body reference with per-point times, fits the "
+                    "mono-exponential sprint model, and writes the onset, MSS, tau, MAC, split times, the "
+                    "force-velocity profile (with --body-mass), steps, trunk lean and head height as "
+                    "profile.json, CSV tables, plots and index.html. Figures the data cannot give are "
+                    "listed as not resolved.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="examples:\n  sprintblur analyze sprint.lvx -o profile/ --body-mass 75 --stature 1.80\n"
+               "  sprintblur analyze runner.csv --track-axes --no-extract -o profile/ --splits 10,20,30")
+    from ._common import add_input_options
+
+    add_input_options(p)
+    p.add_argument("-o", "--output", required=True, help="output folder")
+    p.add_argument("--body-mass", type=float, metavar="KG", help="body mass: gives the force-velocity profile")
+    p.add_argument("--stature", type=float, metavar="M", help="stature: air drag and the optimal profile")
+    p.add_argument("--splits", default="5,10,20,30,40", metavar="D1,D2,...", help="split distances (m)")
+    p.add_argument("--temperature", type=float, default=20.0, metavar="C", help="air temperature (deg C)")
+    p.add_argument("--pressure", type=float, default=1013.25, metavar="HPA", help="air pressure (hPa)")
+    p.add_argument("--wind", type=float, default=0.0, metavar="M/S", help="wind speed, positive from behind")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..extraction import ExtractionConfig  # noqa: F401  (fail early if unavailable)
+    from ..io.read import read
+    from ..mounting import Mounting
+    from ..sprint import analyze_sprint, write_profile
+    from ..sprint.splits import parse_splits
+
+    splits = parse_splits(args.splits)
+    box = None
+    if args.lane_box:
+        try:
+            v = [float(x) for x in args.lane_box.split(",")]
+        except ValueError:
+            raise ValueError(f"--lane-box must be six numbers, got {args.lane_box!r}") from None
+        if len(v) != 6:
+            raise ValueError(f"--lane-box must be six numbers, got {len(v)}")
+        box = ((v[0], v[1]), (v[2], v[3]), (v[4], v[5]))
+    rec = read(args.input, format=args.input_format)
+    if len(rec) == 0:
+        raise ValueError(f"{args.input}: the file holds no points")
+    mount = Mounting.parse(args.mount) if args.mount else None
+    a = analyze_sprint(rec, body_mass=args.body_mass, stature=args.stature, splits=splits,
+                       temperature=args.temperature, pressure=args.pressure, wind=args.wind, mounting=mount,
+                       track_axes=args.track_axes, extract=not args.no_extract, lane_box=box)
+    out = write_profile(args.output, a, overwrite=args.overwrite, protect=[args.input])
+    pr = a.profile
+    for n in pr["notes"]:
+        print(n)
+    print(f"onset {pr['t_start']:.3f} s, MSS {pr['mss']:.2f} m/s, tau {pr['tau']:.3f} s, MAC {pr['mac']:.2f} m/s^2")
+    print("splits: " + ", ".join(f"{s['distance']:g} m {s['time']:.2f} s" + ("" if s["observed"] else " (extrapolated)")
+                                 for s in pr["splits"]))
+    if pr["fv"]:
+        fv = pr["fv"]
+        print(f"F0 {fv['F0_rel']:.2f} N/kg, V0 {fv['V0']:.2f} m/s, Pmax {fv['Pmax_rel']:.2f} W/kg, "
+              f"RF max {fv['RF_max']:.3f}, DRF {fv['DRF']:.4f}")
+    if pr["step_frequency"] is not None:
+        print(f"{len(pr['steps'])} contacts; step frequency {pr['step_frequency']:.2f} Hz, "
+              f"step length {pr['step_length']:.2f} m")
+    for u in pr["unresolved"]:
+        print(f"not resolved: {u}")
+    print(f"profile written to {out}/index.html")
+    return 0

@@ -1,0 +1,181 @@
+"""profile.json, CSV tables, plots and an HTML page of a sprint analysis, published as one
+folder at once (``io.atomic.output_folder``)."""
+from __future__ import annotations
+
+import csv
+import html
+import json
+import math
+import os
+
+import numpy as np
+
+PLOTS = ("velocity.png", "force_velocity.png", "steps.png", "posture.png")
+
+
+def _clean(v):
+    if isinstance(v, dict):
+        return {k: _clean(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_clean(x) for x in v]
+    if isinstance(v, (np.floating, float)):
+        return float(v) if math.isfinite(v) else None
+    if isinstance(v, np.integer):
+        return int(v)
+    if isinstance(v, np.bool_):
+        return bool(v)
+    return v
+
+
+def _csv(path, header, rows):
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(header)
+        for r in rows:
+            w.writerow(["" if v is None else (f"{v:.6g}" if isinstance(v, float) else v) for v in r])
+
+
+def _tables(folder, pr):
+    summary = [("t_start", pr["t_start"]), ("mss", pr["mss"]), ("tau", pr["tau"]), ("mac", pr["mac"]),
+               ("fit_rmse", pr["fit"]["rmse"]), ("time_to_90_mss", pr["time_to_90_mss"]),
+               ("time_to_95_mss", pr["time_to_95_mss"]), ("step_frequency", pr["step_frequency"]),
+               ("step_length", pr["step_length"]), ("distance_covered", pr["distance_covered"])]
+    for k in ("mss", "tau", "t0"):
+        lo, hi = pr["fit"]["ci95"][k]
+        summary += [(f"{k}_ci95_low", lo), (f"{k}_ci95_high", hi)]
+    if pr["fv"]:
+        summary += [(f"fv_{k}", v) for k, v in pr["fv"].items() if isinstance(v, (int, float))]
+    _csv(os.path.join(folder, "profile.csv"), ["key", "value"], summary)
+    _csv(os.path.join(folder, "splits.csv"), ["distance", "time", "observed"],
+         [(s["distance"], s["time"], s["observed"]) for s in pr["splits"]])
+    v = pr["velocity"]
+    _csv(os.path.join(folder, "velocity.csv"), ["t", "v", "v_model", "a_model"],
+         zip(v["t"], v["v"], v["v_model"], v["a_model"]))
+    cols = ["index", "foot", "touchdown", "toe_off", "x", "y", "step_length", "step_frequency", "contact_time",
+            "flight_time", "n_points", "detected", "resolved"]
+    _csv(os.path.join(folder, "steps.csv"), cols, [[s.get(c) for c in cols] for s in pr["steps"]])
+    po = pr["posture"]
+    _csv(os.path.join(folder, "posture.csv"), ["t", "lean_deg", "head_height"],
+         zip(po["t"], po["lean_deg"], po["head_height"]))
+
+
+def _plots(folder, analysis):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    pr = analysis.profile
+    t0 = pr["time_origin"]
+    v = pr["velocity"]
+    fig, ax = plt.subplots(figsize=(7, 4))
+    tt = np.linspace(analysis.reference.t.min(), analysis.reference.t.max(), 400)
+    ax.plot(np.array(v["t"]), [np.nan if x is None else x for x in v["v"]], ".", ms=4, label="measured (body reference)")
+    ax.plot(tt - t0, analysis.fit.velocity(tt), "-", label=f"model: MSS {pr['mss']:.2f} m/s, tau {pr['tau']:.3f} s")
+    ax.axvline(pr["t_start"], color="0.6", ls=":", label=f"onset {pr['t_start']:.3f} s")
+    ax.set_xlabel("time since the recording's first point (s)")
+    ax.set_ylabel("velocity (m/s)")
+    ax.legend(loc="lower right")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(os.path.join(folder, "velocity.png"), dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    fv = pr["fv"]
+    if fv:
+        vv = np.linspace(0, fv["V0"], 50)
+        ax.plot(vv, fv["F0"] * (1 - vv / fv["V0"]), label=f"F0 {fv['F0']:.0f} N, V0 {fv['V0']:.2f} m/s, "
+                                                          f"Pmax {fv['Pmax']:.0f} W")
+        if "F0_opt" in fv:
+            ax.plot(vv, fv["F0_opt"] * (1 - vv / fv["V0_opt"]), "--",
+                    label=f"optimal for {fv['optimal_distance']:g} m ({fv['FV_imbalance']:.0f} %)")
+        ax.set_xlim(0, max(fv["V0"], fv.get("V0_opt", 0)) * 1.02)
+        ax.set_ylim(0, max(fv["F0"], fv.get("F0_opt", 0)) * 1.05)
+        ax.legend()
+    else:
+        ax.text(0.5, 0.5, "no body mass given: no force-velocity profile", ha="center", transform=ax.transAxes)
+    ax.set_xlabel("velocity (m/s)")
+    ax.set_ylabel("horizontal force (N)")
+    fig.tight_layout()
+    fig.savefig(os.path.join(folder, "force_velocity.png"), dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    st = pr["steps"]
+    for foot, c in (("left", "tab:blue"), ("right", "tab:red"), (None, "0.5")):
+        s = [r for r in st if r["foot"] == foot]
+        if s:
+            ax.plot([r["touchdown"] for r in s], [r["x"] for r in s], "o", color=c,
+                    mfc=c, label=f"{foot or 'foot unknown'} foot")
+    ax.set_xlabel("touchdown (s)")
+    ax.set_ylabel("contact position x (m)")
+    ax.grid(alpha=0.3)
+    if st:
+        ax.legend()
+    fig.tight_layout()
+    fig.savefig(os.path.join(folder, "steps.png"), dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    po = pr["posture"]
+    ax.plot(po["t"], po["lean_deg"], label="trunk lean (deg)")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("trunk lean (deg forward)")
+    ax2 = ax.twinx()
+    ax2.plot(po["t"], po["head_height"], color="tab:green", label="head height (m)")
+    ax2.set_ylabel("head height (m)")
+    fig.tight_layout()
+    fig.savefig(os.path.join(folder, "posture.png"), dpi=110)
+    plt.close(fig)
+
+
+def _html(folder, pr):
+    def f(v, d=3):
+        return "-" if v is None else (f"{v:.{d}f}" if isinstance(v, float) else html.escape(str(v)))
+
+    rows = [("onset t_start (s)", f(pr["t_start"])), ("MSS (m/s)", f(pr["mss"])), ("tau (s)", f(pr["tau"])),
+            ("MAC (m/s^2)", f(pr["mac"])), ("fit RMSE (m)", f(pr["fit"]["rmse"])),
+            ("time to 90 / 95 % MSS (s)", f"{f(pr['time_to_90_mss'])} / {f(pr['time_to_95_mss'])}"),
+            ("step frequency (Hz)", f(pr["step_frequency"])), ("step length (m)", f(pr["step_length"]))]
+    if pr["fv"]:
+        fv = pr["fv"]
+        rows += [("F0 (N, N/kg)", f"{f(fv['F0'], 1)}, {f(fv['F0_rel'], 2)}"), ("V0 (m/s)", f(fv["V0"], 2)),
+                 ("Pmax (W, W/kg)", f"{f(fv['Pmax'], 0)}, {f(fv['Pmax_rel'], 2)}"),
+                 ("F-v slope (N s/m/kg)", f(fv["FV_slope_rel"])), ("RF max", f(fv["RF_max"])), ("DRF", f(fv["DRF"]))]
+        if "FV_imbalance" in fv:
+            rows.append(("F-v profile vs optimal (%)", f(fv["FV_imbalance"], 1)))
+    table = "".join(f"<tr><td>{html.escape(a)}</td><td>{b}</td></tr>" for a, b in rows)
+    splits = "".join(f"<tr><td>{s['distance']:g}</td><td>{s['time']:.3f}</td>"
+                     f"<td>{'yes' if s['observed'] else 'extrapolated'}</td></tr>" for s in pr["splits"])
+    steps = "".join(f"<tr><td>{i}</td><td>{f(s['foot'])}</td><td>{f(s['touchdown'])}</td><td>{f(s['x'], 2)}</td>"
+                    f"<td>{f(s['step_length'], 2)}</td><td>{f(s['step_frequency'], 2)}</td>"
+                    f"<td>{f(s['contact_time'])}</td><td>{f(s['flight_time'])}</td>"
+                    f"<td>{'seen' if s['detected'] else 'inferred'}</td></tr>" for i, s in enumerate(pr["steps"]))
+    unresolved = "".join(f"<li>{html.escape(u)}</li>" for u in pr["unresolved"]) or "<li>none</li>"
+    imgs = "".join(f'<p><img src="{p}" alt="{p}"></p>' for p in PLOTS)
+    page = f"""<!DOCTYPE html><html><head><meta charset="utf-8"><title>Sprint profile</title>
+<style>body{{font-family:sans-serif;max-width:60em;margin:2em auto}}td,th{{padding:2px 10px;border-bottom:1px solid #ddd}}</style>
+</head><body><h1>Sprint profile</h1><table>{table}</table>
+<h2>Splits (from the onset of motion)</h2><table><tr><th>distance (m)</th><th>time (s)</th><th></th></tr>{splits}</table>
+<h2>Not resolved</h2><ul>{unresolved}</ul>{imgs}
+<h2>Steps</h2><table><tr><th>#</th><th>foot</th><th>touchdown (s)</th><th>x (m)</th><th>length (m)</th>
+<th>frequency (Hz)</th><th>contact (s)</th><th>flight (s)</th><th></th></tr>{steps}</table>
+<p>Times in seconds since the recording's first point. Data: profile.json, profile.csv, splits.csv,
+velocity.csv, steps.csv, posture.csv.</p></body></html>"""
+    with open(os.path.join(folder, "index.html"), "w") as fh:
+        fh.write(page)
+
+
+def write_profile(out_dir, analysis, *, overwrite: bool = False, protect=()) -> str:
+    """Write the analysis into the folder ``out_dir``; returns its path."""
+    from ..io.atomic import output_folder
+
+    pr = _clean(analysis.profile)
+    with output_folder(out_dir, overwrite, protect, kind="sprint-profile") as tmp:
+        with open(os.path.join(tmp, "profile.json"), "w") as fh:
+            json.dump(pr, fh, indent=1)
+        _tables(tmp, pr)
+        _plots(tmp, analysis)
+        _html(tmp, pr)
+    return os.fspath(out_dir)
