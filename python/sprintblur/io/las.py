@@ -118,6 +118,8 @@ def check_header(path):
                     raise ValueError(f"{path}: LAS EVLR {i} at byte {pos} announces {length} bytes, past the end "
                                      f"of the file ({size} bytes)")
                 pos += 60 + length
+    if head[104] & 0xC0:
+        _check_chunk_table(path, size, head, point_offset)
     # The VLRs' lengths (u16 each) must fit between the header and the points.
     pos = header_size
     with open(path, "rb") as f:
@@ -147,6 +149,31 @@ def _check_count(path, h, n_read, limits):
     limits.check_points(path, f"the {kind} file (header: {n:,} points)", n_read)
     if h.are_points_compressed:
         limits.check_bytes(path, f"decompressing {n_read:,} LAZ points of {rec} bytes", n_read * rec)
+
+
+def _check_chunk_table(path, size, head, point_offset):
+    """A LAZ chunk table whose chunk count the file cannot hold is refused: the LAZ backend
+    allocates the table from that count and aborts the process when it cannot."""
+    n_points = struct.unpack_from("<I", head, 107)[0]
+    if head[25] >= 4 and len(head) >= 255:
+        n_points = max(n_points, struct.unpack_from("<Q", head, 247)[0])
+    with open(path, "rb") as f:
+        f.seek(point_offset)
+        word = f.read(8)
+        if len(word) < 8:
+            raise ValueError(f"{path}: LAZ point data truncated (no chunk table offset at byte {point_offset})")
+        table = struct.unpack("<q", word)[0]
+        if table == -1:   # written at the end of the file instead
+            f.seek(max(size - 8, 0))
+            table = struct.unpack("<q", f.read(8))[0]
+        if not point_offset + 8 <= table <= size - 8:
+            raise ValueError(f"{path}: LAZ chunk table offset {table} outside the point data "
+                             f"({point_offset + 8}-{size - 8})")
+        f.seek(table)
+        _version, n_chunks = struct.unpack("<II", f.read(8))
+    if n_chunks > max(n_points, 1) or n_chunks > table - point_offset:
+        raise ValueError(f"{path}: LAZ chunk table announces {n_chunks} chunks for {n_points} points in "
+                         f"{table - point_offset} bytes of point data")
 
 
 def read_las(path, *, max_points=None, limits=None) -> PointRecording:

@@ -107,7 +107,7 @@ def _npz_members(path, limits):
         for info in infos:
             name = info.filename
             where = f"{path}: .npz member {name!r}"
-            if info.is_dir():
+            if name.endswith("/"):   # a folder entry (ZipInfo.is_dir fails on an empty name)
                 continue
             if not name.endswith(".npy"):
                 raise ValueError(f"{where} is not a .npy array")

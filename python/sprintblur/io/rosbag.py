@@ -13,6 +13,7 @@ structure; a message that does not match the check goes through rosbags' deseria
 """
 from __future__ import annotations
 
+import functools
 import os
 import sqlite3
 import struct
@@ -63,8 +64,10 @@ def livox_types() -> dict:
     return types
 
 
+@functools.lru_cache(maxsize=2)
 def typestore(ros2: bool):
-    """A rosbags typestore with the standard messages and the Livox ones registered."""
+    """A rosbags typestore with the standard messages and the Livox ones registered (built once:
+    it takes tens of milliseconds, more than reading a small bag)."""
     from rosbags.typesys import Stores, get_typestore
 
     store = get_typestore(Stores.LATEST if ros2 else Stores.ROS1_NOETIC)

@@ -1,0 +1,88 @@
+"""Fuzz targets: one a reader family, each taking the raw bytes of one file.
+
+A target writes the bytes to a file on a tmpfs (the readers take paths, and several memory-map
+the file), reads it with the family's reader, streams it with ``iter_chunks`` where the format
+streams, and accepts exactly two outcomes: a result, or a ValueError that names the file. Any
+other exception escapes and is a finding. The CLI target runs ``sprintblur info FILE`` and
+accepts only exit codes 0 and 2.
+"""
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import shutil
+import tempfile
+
+SCRATCH = os.environ.get("SPRINTBLUR_FUZZ_DIR") or ("/dev/shm" if os.path.isdir("/dev/shm") else None)
+
+# family -> (file name, format given to the reader, whether iter_chunks streams it)
+FAMILIES = {
+    "lvx": ("input.lvx", "lvx", True),
+    "lvx2": ("input.lvx2", "lvx2", True),
+    "pcd": ("input.pcd", "pcd", False),
+    "ply": ("input.ply", "ply", False),
+    "las": ("input.laz", "las", True),
+    "text": ("input.csv", None, False),   # Livox Viewer CSV or plain text, chosen by content
+    "npy": ("input.npy", "npy", False),
+    "npz": ("input.npz", "npz", False),
+    "rosbag1": ("input.bag", "rosbag", True),
+    "rosbag2": ("bag/bag_0.db3", "rosbag", True),
+    "cli": ("input.pcd", None, False),    # the CLI's input handling; the seeds are files of every kind
+}
+
+
+class Target:
+    def __init__(self, family: str, *, ros2_metadata: bytes | None = None):
+        if family not in FAMILIES:
+            raise SystemExit(f"unknown fuzz target {family!r} (known: {', '.join(FAMILIES)})")
+        self.family = family
+        self.name, self.format, self.streams = FAMILIES[family]
+        self.dir = tempfile.mkdtemp(prefix=f"sprintblur-fuzz-{family}-", dir=SCRATCH)
+        self.path = os.path.join(self.dir, self.name)
+        os.makedirs(os.path.dirname(self.path), exist_ok=True)
+        if family == "rosbag2":
+            if ros2_metadata is None:
+                raise SystemExit("the rosbag2 target needs the metadata.yaml of its seed bag")
+            with open(os.path.join(self.dir, "bag", "metadata.yaml"), "wb") as f:
+                f.write(ros2_metadata)
+        self.read_path = os.path.dirname(self.path) if family == "rosbag2" else self.path
+        from sprintblur.io.read import iter_chunks, read
+        self._read, self._iter = read, iter_chunks
+
+    def close(self):
+        shutil.rmtree(self.dir, ignore_errors=True)
+
+    def __call__(self, data: bytes):
+        with open(self.path, "wb") as f:
+            f.write(data)
+        if self.family == "cli":
+            return self._cli()
+        for step in (self._whole, self._chunks) if self.streams else (self._whole,):
+            try:
+                step()
+            except ValueError as e:
+                if str(self.read_path) not in str(e) and not str(e).startswith(("time_", "columns")):
+                    raise AssertionError(f"ValueError without the file's name: {e}") from e
+
+    def _whole(self):
+        rec = self._read(self.read_path, format=self.format)
+        assert len(rec.points) == len(rec.times)
+
+    def _chunks(self):
+        for rec in self._iter(self.read_path, format=self.format, chunk_points=50_000):
+            assert len(rec.points) == len(rec.times)
+
+    def _cli(self):
+        from sprintblur.cli import main
+
+        # The content decides the reader; try the file under a few extensions.
+        for ext in (".pcd", ".lvx", ".csv", ".las", ".npz"):
+            p = self.path[:-4] + ext
+            if p != self.path:
+                os.replace(self.path, p)
+                self.path = p
+            with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+                code = main(["info", p])
+            if code not in (0, 2):
+                raise AssertionError(f"sprintblur info exited {code} (expected 0 or 2)")
