@@ -62,6 +62,6 @@ py::list residual_velocities_py(const py::object& frames_obj, const py::object& 
 
 void bind_deskew(py::module_& m) {
   m.def("residual_velocities", &residual_velocities_py, py::arg("frames"), py::arg("t_ref"), py::arg("body"),
-        py::arg("radius"), py::arg("iterations") = 3, py::arg("neighbours") = 1, py::arg("threads") = 0,
+        py::arg("radius"), py::arg("iterations") = 1, py::arg("neighbours") = 1, py::arg("threads") = 0,
         "Per-point residual velocity (m/s) of whole-body-compensated frames, from the neighbouring frames");
 }

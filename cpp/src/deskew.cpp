@@ -95,7 +95,7 @@ void residual_velocities(const std::vector<CloudView>& frames, const double* t_r
         bool found = false;
         for (int it = 0; it < params.iterations; ++it) {
           double c[3], mj[3];
-          for (int a = 0; a < 3; ++a) c[a] = m[a] + f[a] - shift[a];
+          for (int a = 0; a < 3; ++a) c[a] = q[a] + f[a] - shift[a];
           if (!ball_mean(*trees[j], c, r, mj)) break;
           found = true;
           for (int a = 0; a < 3; ++a) f[a] = mj[a] + shift[a] - m[a];

@@ -9,7 +9,8 @@ from pathlib import Path
 
 CURVE_FORMS = ("sprint", "polynomial")
 DISPLACEMENT_COMPONENTS = ("x", "3d")
-METHODS = ("none", "sor", "previous", "proposed")
+METHODS = ("none", "sor", "previous", "proposed", "deskew", "deskew+proposed")
+DESKEW_TRACKS = ("sprint", "local")
 
 
 @dataclass(frozen=True)
@@ -31,6 +32,14 @@ class ChainConfig:
     threshold_floor: float = 0.02         # y_t, z_t never below the sensor's 2 cm precision
     drop_sparse_frames: bool = False      # drop frames too small for SOR instead of failing
     threads: int = 0                      # 0 = all cores
+    # "deskew": every point moved to its frame's reference time by its own timestamp.
+    deskew_track: str = "sprint"          # whole body along x: sprint model + local fit, or local fits only
+    deskew_window: int = 3                # local track over frames k - W .. k + W
+    deskew_degree: int = 2                # of the local track (2: with acceleration)
+    deskew_limbs: bool = True             # then the limbs' residual motion from the neighbouring frames
+    deskew_flow_radius: float = 0.15      # neighbourhood matched in the neighbouring frames (m)
+    deskew_flow_iterations: int = 1       # mean-shift steps of that match (more did not help)
+    deskew_r_floor: float = 0.08          # "deskew+proposed": r_t floor, 4 x the sensor's 2 cm range precision
     extra: dict = field(default_factory=dict, compare=False)
 
     def __post_init__(self):
@@ -44,11 +53,12 @@ class ChainConfig:
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
 
-        for name in ("frame_duration", "sor_std_ratio", "r_scale", "head_radius"):
+        for name in ("frame_duration", "sor_std_ratio", "r_scale", "head_radius", "deskew_flow_radius"):
             positive(name)
-        for name in ("r_min", "threshold_floor", "head_min_height"):
+        for name in ("r_min", "threshold_floor", "head_min_height", "deskew_r_floor"):
             nonnegative(name)
-        for name in ("sor_k", "poly_degree", "smoothing_window"):
+        for name in ("sor_k", "poly_degree", "smoothing_window", "deskew_window", "deskew_degree",
+                     "deskew_flow_iterations"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
@@ -59,6 +69,14 @@ class ChainConfig:
         if self.displacement_component not in DISPLACEMENT_COMPONENTS:
             raise ValueError(f"displacement_component must be one of {DISPLACEMENT_COMPONENTS}, "
                              f"got {self.displacement_component!r}")
+        if self.deskew_track not in DESKEW_TRACKS:
+            raise ValueError(f"deskew_track must be one of {DESKEW_TRACKS}, got {self.deskew_track!r}")
+        if not isinstance(self.deskew_limbs, bool):
+            raise ValueError(f"deskew_limbs must be true or false, got {self.deskew_limbs!r}")
+        if self.deskew_degree > 4 or self.deskew_flow_iterations > 100:
+            raise ValueError("deskew_degree must be 1..4 and deskew_flow_iterations 1..100")
+        if self.deskew_flow_radius > 1e7:
+            raise ValueError(f"deskew_flow_radius must be <= 1e7 m, got {self.deskew_flow_radius!r}")
         if isinstance(self.threads, bool) or not isinstance(self.threads, int) or self.threads < 0:
             raise ValueError(f"threads must be an integer >= 0, got {self.threads!r}")
 

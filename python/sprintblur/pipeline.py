@@ -5,10 +5,17 @@
 * ``"none"``: the original frames;
 * ``"sor"``: statistical outlier removal only;
 * ``"previous"``: SOR, then the centroid inside the sphere of radius r_t (reference [12]);
-* ``"proposed"``: SOR, then the centroid inside the sphere limited by |dy| <= y_t, |dz| <= z_t.
+* ``"proposed"``: SOR, then the centroid inside the sphere limited by |dy| <= y_t, |dz| <= z_t;
+* ``"deskew"``: SOR, then every point moved to its frame's reference time by its own timestamp
+  (whole-body track, then the limbs; see ``sprintblur.deskew``). Needs per-point time: Frame
+  objects (``sprintblur.frames.Frame``) or ``process_sequence``;
+* ``"deskew+proposed"``: "deskew", then the proposed correction with r_t, y_t, z_t estimated
+  from the compensated frames (r_t: the limbs' residual motion per frame, floored at
+  ``deskew_r_floor``; y_t, z_t: the head track of the compensated frames).
 
 The parameters r_t, y_t, z_t are estimated from the SOR-cleaned frames for every method, so
-they can be compared whatever was applied.
+they can be compared whatever was applied; for "deskew+proposed" the result's parameters are
+the ones it applied (from the compensated frames).
 """
 from __future__ import annotations
 
@@ -20,6 +27,7 @@ import numpy as np
 
 from . import filters
 from ._validation import as_points
+from .deskew import deskew_frames
 from .config import METHODS, ChainConfig
 from .frames import Frame, split_frames
 from .head import head_track, lateral_vertical_thresholds
@@ -29,7 +37,10 @@ from .motion import (Displacement, DisplacementCurve, centroid_track, fit_displa
 
 # The stages each method depends on.
 METHOD_STAGES = {"none": ("split",), "sor": ("split", "sor"), "previous": ("split", "sor", "estimate", "correct"),
-                 "proposed": ("split", "sor", "estimate", "correct")}
+                 "proposed": ("split", "sor", "estimate", "correct"),
+                 "deskew": ("split", "sor", "deskew"),
+                 "deskew+proposed": ("split", "sor", "deskew", "estimate_deskewed", "correct")}
+DESKEW_METHODS = ("deskew", "deskew+proposed")
 
 
 @dataclass(frozen=True)
@@ -112,6 +123,17 @@ def process_frames(frames: Sequence, t_ref, method: str = "proposed",
         raise ValueError("frame reference times must be strictly increasing")
     checked = [as_points(a, f"frame {i}") for i, a in enumerate(arrays)]
     frame_ids = np.asarray([getattr(f, "index", i) for i, f in enumerate(frames)])
+    times = [getattr(f, "times", None) for f in frames]
+    if method in DESKEW_METHODS:
+        missing = [i for i, t in enumerate(times) if t is None]
+        if missing:
+            raise ValueError(f"method {method!r} needs per-point time: frame {missing[0]} has none (pass "
+                             "sprintblur.frames.Frame objects with times, or use process_sequence with a "
+                             "format that records per-point time)")
+        times = [np.asarray(t) for t in times]
+        for i, (t, (d, _)) in enumerate(zip(times, checked)):
+            if t.shape != (d.shape[0],):
+                raise ValueError(f"frame {i}: {d.shape[0]} points but times of shape {t.shape}")
 
     need = config.sor_k + 1 if config.sor_definition == "pcl" else max(config.sor_k, 2)
     sparse = [i for i, (d, _) in enumerate(checked) if d.shape[0] < need]
@@ -124,6 +146,7 @@ def process_frames(frames: Sequence, t_ref, method: str = "proposed",
         keep_frames = [i for i in range(len(checked)) if i not in set(sparse)]
         checked = [checked[i] for i in keep_frames]
         frames = [frames[i] for i in keep_frames]
+        times = [times[i] for i in keep_frames]
         t_ref = t_ref[keep_frames]
         frame_ids = frame_ids[keep_frames]
     if len(checked) < 2:
@@ -146,8 +169,25 @@ def process_frames(frames: Sequence, t_ref, method: str = "proposed",
     y_t, z_t = lateral_vertical_thresholds(head, config.smoothing_window, config.threshold_floor)
     timings["estimate"] = time.perf_counter() - t0
 
+    y_t_used, z_t_used, r_t_used = y_t, z_t, r_t
     t0 = time.perf_counter()
-    if method == "none":
+    if method in DESKEW_METHODS:
+        kept = [np.flatnonzero(m) for m in masks]
+        t0 = time.perf_counter()
+        desk = deskew_frames(cleaned, [t[m] for t, m in zip(times, masks)], t_ref, form=config.deskew_track,
+                             window=config.deskew_window, degree=config.deskew_degree, limbs=config.deskew_limbs,
+                             flow_radius=config.deskew_flow_radius, flow_iterations=config.deskew_flow_iterations,
+                             threads=config.threads)
+        out = desk.frames
+        timings["deskew"] = time.perf_counter() - t0
+        if method == "deskew+proposed":
+            t0 = time.perf_counter()
+            r_t_used, y_t_used, z_t_used = deskewed_parameters(desk, config)
+            timings["estimate_deskewed"] = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            out = filters.correct_frames(out, r_t_used, y_t_used, z_t_used, threads=config.threads)
+            timings["correct"] = time.perf_counter() - t0
+    elif method == "none":
         out = [d for d, _ in checked]
         kept = [np.arange(d.shape[0]) for d, _ in checked]
     else:
@@ -158,11 +198,24 @@ def process_frames(frames: Sequence, t_ref, method: str = "proposed",
             inf = np.full(len(cleaned), np.inf)
             yy, zz = (inf, inf) if method == "previous" else (y_t, z_t)
             out = filters.correct_frames(cleaned, r_t, yy, zz, threads=config.threads)
-    timings["correct"] = time.perf_counter() - t0
+    if method not in DESKEW_METHODS:
+        timings["correct"] = time.perf_counter() - t0
     out = [o.astype(dtype, copy=False) for o, (_, dtype) in zip(out, checked)]
 
     params = FrameParameters(
-        frame_index=frame_ids, t_ref=t_ref, r_t=r_t, y_t=y_t, z_t=z_t,
+        frame_index=frame_ids, t_ref=t_ref, r_t=r_t_used, y_t=y_t_used, z_t=z_t_used,
         n_raw=np.array([d.shape[0] for d, _ in checked]), n_sor=np.array([c.shape[0] for c in cleaned]),
         n_out=np.array([o.shape[0] for o in out]), centroid=centroids, head=head)
     return SequenceResult(method, config, out, kept, list(frames), params, curve, displacement, timings)
+
+
+def deskewed_parameters(desk, config: ChainConfig):
+    """r_t, y_t, z_t of the proposed correction applied after compensation: r_t is what the
+    limbs still move in one frame (median residual speed times the frame's duration), never
+    below ``deskew_r_floor``; y_t, z_t come from the head track of the compensated frames."""
+    speed = np.array([float(np.median(np.linalg.norm(u, axis=1))) if len(u) else 0.0 for u in desk.residual])
+    r_t = np.maximum(config.r_scale * speed * config.frame_duration, config.deskew_r_floor)
+    cen = centroid_track(desk.frames)
+    head = head_track(desk.frames, cen, config.head_min_height, config.head_radius)
+    y_t, z_t = lateral_vertical_thresholds(head, config.smoothing_window, config.threshold_floor)
+    return r_t, y_t, z_t

@@ -4,9 +4,10 @@
 //
 // For a point q of frame k, m is the mean of frame k's points within `radius` of q. In a
 // neighbouring frame j (moved by the whole-body motion body[k] - body[j] into frame k's
-// place) the same part of the body is found by a mean-shift: start at f = 0, take the mean m_j
-// of frame j's points within `radius` of m + f, set f = m_j - m, repeat `iterations` times.
-// f is how far that part moved relative to the body over t_ref[j] - t_ref[k]; the residual
+// place) the same part of the body is followed by a mean-shift: start at f = 0, take the mean
+// m_j of frame j's points within `radius` of q + f, set f = m_j - m, repeat `iterations`
+// times. Both balls are centred alike, so a part that did not move gives f = 0 exactly. f is
+// how far that part moved relative to the body over t_ref[j] - t_ref[k]; the residual
 // velocity is the least-squares slope of f over the time offsets of all neighbours used
 // (sum f dt / sum dt^2). A point whose neighbourhood is empty in every neighbour gets 0.
 #include <cstddef>
@@ -18,7 +19,7 @@ namespace sprintblur {
 
 struct ResidualFlowParams {
   double radius = 0.15;  // metres, finite, > 0
-  int iterations = 3;    // mean-shift steps per neighbouring frame, 1..100
+  int iterations = 1;    // mean-shift steps per neighbouring frame, 1..100
   int neighbours = 1;    // frames on each side used, 1..10
 };
 

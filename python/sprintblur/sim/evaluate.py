@@ -3,13 +3,16 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..frames import Frame
+from .config import FRAME_DURATION_S
 from .metrics import frame_metrics, summarize
 
 SELECTIONS = ("runner", "region")
 
 
 def frames_of(rec, selection: str = "region", margin: float = 0.3):
-    """Per frame: (points in track axes, FrameTruth) for the chosen input selection.
+    """Per frame: (Frame in track axes, with per-point times, FrameTruth) for the chosen input
+    selection.
 
     ``runner``: only points on the runner; ``region``: an ideal extraction, the runner plus
     the stray/mixed returns within ``margin`` of it (see ``Recording.runner_region_mask``).
@@ -19,8 +22,12 @@ def frames_of(rec, selection: str = "region", margin: float = 0.3):
     mask = rec.labels == 0 if selection == "runner" else rec.runner_region_mask(margin)
     out = []
     for k in range(rec.n_frames):
-        p, _ = rec.frame_points(k, mask=mask)
-        out.append((p, rec.frame_truth(k, mask=mask)))
+        p, t = rec.frame_points(k, mask=mask)
+        half = 0.5 * FRAME_DURATION_S
+        t_ref = float(rec.t_ref[k])
+        frame = Frame(k, t_ref - half, t_ref + half, p, np.asarray(t, dtype=np.float64),
+                      np.flatnonzero(rec.frame_mask(k) & mask))
+        out.append((frame, rec.frame_truth(k, mask=mask)))
     return out
 
 
