@@ -107,3 +107,29 @@ def test_config_round_trip(tmp_path):
     f.write_text("{not json")
     with pytest.raises(ValueError, match="JSON"):
         ChainConfig.from_file(f)
+
+
+def test_deskew_methods_in_the_chain(stream, results):
+    pts, t = stream
+    desk = process_sequence(pts, t, method="deskew")
+    both = process_sequence(pts.astype(np.float32), t, method="deskew+proposed")
+    sor = results["sor"]
+    assert desk.n_frames == both.n_frames == sor.n_frames
+    for k in range(sor.n_frames):
+        np.testing.assert_array_equal(desk.kept[k], sor.kept[k])
+        assert desk.frames[k].shape == sor.frames[k].shape
+    assert both.frames[0].dtype == np.float32
+    assert set(desk.timings) == {"split", "sor", "estimate", "deskew"}
+    assert {"deskew", "estimate_deskewed", "correct"} <= set(both.timings)
+    assert (both.params.r_t >= both.config.deskew_r_floor).all()
+    # The body's motion within each frame is taken out: the frames are shorter along x.
+    def depth(r):
+        return np.mean([np.ptp(f[:, 0]) for f in r.frames[20:]])
+    assert depth(desk) < depth(sor)
+    # Plain arrays carry no per-point time.
+    frames = sprintblur.frames.split_frames(pts, t)
+    with pytest.raises(ValueError, match="needs per-point time"):
+        process_frames([f.points for f in frames], [f.t_ref for f in frames], "deskew")
+    same = process_frames(frames, [f.t_ref for f in frames], "deskew")
+    for a, b in zip(same.frames, desk.frames):
+        np.testing.assert_array_equal(a, b)
