@@ -3,6 +3,9 @@
 #   bash fuzz/run.sh --short            about 15 s a family (CI; a few minutes in all)
 #   bash fuzz/run.sh --long [RUNS]      a campaign: RUNS executions a family (default 1,000,000)
 #   bash fuzz/run.sh --long RUNS FAMILY...   only these families
+# FUZZ_SECONDS sets the short mode's seconds a family; FUZZ_MAX_SECONDS caps a long run's family
+# (0: no cap). The bag families run at tens of executions a second (rosbags opens a database
+# each time): give them hours, or a cap.
 # Seeds: build/fuzz/seeds (made by fuzz/make_seeds.py); the growing corpus: build/fuzz/corpus/FAMILY;
 # findings (crashing inputs): build/fuzz/findings/FAMILY-*; logs: build/fuzz/logs/FAMILY.log.
 # Exit status 1 when any family has a finding.
@@ -22,7 +25,7 @@ for fam in "${families[@]}"; do
     mkdir -p "$out/corpus/$fam"
     case $mode in
         --short) budget=(-max_total_time="${FUZZ_SECONDS:-15}") ;;
-        --long) budget=(-runs="$runs") ;;
+        --long) budget=(-runs="$runs" -max_total_time="${FUZZ_MAX_SECONDS:-0}") ;;
         *) echo "usage: $0 --short | --long [RUNS] [FAMILY...]" >&2; exit 2 ;;
     esac
     start=$(date +%s)

@@ -241,9 +241,10 @@ def read_text(path, *, columns=None, x=None, y=None, z=None, time_column=None, t
             by_index = {v: k for k, v in spec.items()}
             if not 0 <= i < len(cells):
                 raise ValueError(f"{path}: {what} index {i} out of range (0-{len(cells) - 1})")
-            if i not in by_index:
-                by_index[i] = spec[f"c{i}"] = i   # an unnamed column the user points at
+            if i not in by_index:   # an unnamed column the user points at
+                spec[f"c{i}"] = i
                 names.append(f"c{i}")
+                return f"c{i}"
             return by_index[i]
         if not isinstance(spec_, str):
             raise ValueError(f"{what} must be a column name or a 0-based index, got {spec_!r}")

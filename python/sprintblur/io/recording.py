@@ -123,7 +123,8 @@ def float_seconds_to_ns(values, unit_s: float = 1.0, *, source, what) -> np.ndar
         return np.zeros(v.shape, np.int64)
     if not np.isfinite(v).all():
         raise ValueError(f"{source}: {what} holds NaN or inf")
-    ns = v * (unit_s * 1e9)
+    with np.errstate(over="ignore"):   # an overflow to inf is refused just below
+        ns = v * (unit_s * 1e9)
     # 2**63 is exact in float64; anything at or beyond it would wrap to INT64_MIN.
     if ns.max() >= 2.0 ** 63 or ns.min() < -(2.0 ** 63):
         raise ValueError(f"{source}: {what} holds {float(v[np.argmax(np.abs(ns))]):g} "

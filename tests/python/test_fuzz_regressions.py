@@ -1,0 +1,43 @@
+"""Every input the fuzzing harness (fuzz/) found a crash with, kept in tests/python/data/fuzz/:
+each now reads or is refused with a ValueError naming the file, and ``sprintblur info`` exits 0 or 2."""
+import contextlib
+import io
+import os
+
+import pytest
+
+from sprintblur.cli import main
+from sprintblur.io.read import iter_chunks, read
+
+DATA = os.path.join(os.path.dirname(__file__), "data", "fuzz")
+FINDINGS = sorted(f for f in os.listdir(DATA) if not f.startswith("."))
+# What each finding did before it was fixed.
+WHAT = {
+    "laz_chunk_table_count.laz": "a LAZ chunk table announcing 3.7e9 chunks: the LAZ backend aborted the "
+                                 "process allocating 59 GB",
+    "cli_laz_chunk_table.laz": "the same through `sprintblur info`: 35 GB allocation, process aborted",
+    "npz_empty_member_name.npz": "a zip member with an empty name: IndexError in zipfile's is_dir",
+}
+
+
+def test_every_finding_is_described():
+    assert set(FINDINGS) == set(WHAT)
+
+
+@pytest.mark.parametrize("name", FINDINGS)
+def test_finding_reads_or_is_refused(name):
+    path = os.path.join(DATA, name)
+    for fn in (read, lambda p: list(iter_chunks(p, chunk_points=1000))):
+        try:
+            rec = fn(path)
+        except ValueError as e:
+            assert path in str(e)
+        else:
+            assert rec is not None
+
+
+@pytest.mark.parametrize("name", FINDINGS)
+def test_finding_through_the_cli_exits_0_or_2(name):
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()) as err:
+        code = main(["info", os.path.join(DATA, name)])
+    assert code in (0, 2), err.getvalue()
