@@ -133,8 +133,12 @@ def test_npz_member_header_lies_about_its_shape(tmp_path):
     p = tmp_path / "a.npz"
     with zipfile.ZipFile(p, "w") as z:
         z.writestr("points.npy", _npy_with_header(b"{'descr': '<f8', 'fortran_order': False, "
+                                                  b"'shape': (1000, 3)}"))
+    _refused(p, "needs 24000 bytes, the member holds 24")
+    with zipfile.ZipFile(p, "w") as z:   # a count beyond the budget: refused from the header alone
+        z.writestr("points.npy", _npy_with_header(b"{'descr': '<f8', 'fortran_order': False, "
                                                   b"'shape': (1000000000, 3)}"))
-    _refused(p, "needs 24000000000 bytes, the member holds 24")
+    _refused(p, "1,000,000,000 points, beyond the reading limit max_points")
 
 
 def _npz_bomb(path, inflated: int):
@@ -160,6 +164,26 @@ def test_npz_bomb_is_refused_before_inflating(tmp_path):
     peak, out = _peak_rss_mb(_read_in_child(p))
     assert "REFUSED" in out and "max_bytes" in out and "inflated" in out
     assert peak < 1024, f"peak {peak:.0f} MB"
+
+
+@pytest.mark.slow
+def test_largest_npz_the_defaults_accept_stays_under_1_gb(tmp_path):
+    # Just under the default budget of inflated bytes, as many points as it allows, and a member
+    # that is no per-point data: all of it held while the recording is built.
+    n = 5_000_000
+    p = tmp_path / "big.npz"
+    with zipfile.ZipFile(p, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=1) as z:
+        for name, dtype, shape in (("points", "<f4", (n, 3)), ("times", "<f8", (n,)), ("time_ns", "<i8", (n,)),
+                                   ("junk", "<f8", (DEFAULT_MAX_BYTES // 8 - n * 4 - 200,))):
+            with z.open(name + ".npy", "w", force_zip64=True) as f:
+                np.lib.format.write_array_header_1_0(f, {"descr": dtype, "fortran_order": False, "shape": shape})
+                left = int(np.prod(shape)) * np.dtype(dtype).itemsize
+                while left:
+                    f.write(bytes(min(left, 8 << 20)))
+                    left -= min(left, 8 << 20)
+    assert os.path.getsize(p) < 10e6
+    peak, out = _peak_rss_mb(_read_in_child(p))
+    assert "READ" in out and peak < 1024, (peak, out)
 
 
 # ----------------------------------------------------------------------------- LAS / LAZ
@@ -261,6 +285,22 @@ def test_pcd_compressed_size_words_that_lie(tmp_path):
     _refused(p, "max_bytes=1,000", limits={"max_bytes": 1000})
     peak, out = _peak_rss_mb(_read_in_child(p))
     assert "REFUSED" in out and peak < 1024
+
+
+@pytest.mark.slow
+def test_largest_compressed_pcd_the_defaults_accept_stays_under_1_gb(tmp_path):
+    from sprintblur.io import lzf_codec
+
+    n = 10_000_000                       # the default point budget, 200 MB of raw data
+    raw = bytes(n * 20)
+    comp = lzf_codec.compress(raw)
+    p = tmp_path / "big.pcd"
+    p.write_bytes(b"VERSION 0.7\nFIELDS x y z t\nSIZE 4 4 4 8\nTYPE F F F F\nWIDTH %d\nHEIGHT 1\n"
+                  b"DATA binary_compressed\n" % n + struct.pack("<II", len(comp), len(raw)) + comp)
+    del raw
+    assert os.path.getsize(p) < 10e6
+    peak, out = _peak_rss_mb(_read_in_child(p))
+    assert "READ" in out and peak < 1024, (peak, out)
 
 
 # ----------------------------------------------------------------------------- text

@@ -5,14 +5,15 @@ declaring 60 million points in 13 KB, a PCD ``binary_compressed`` raw size of 4 
 zstd-compressed ROS 2 bag. Readers compare what a file announces with two numbers before
 they allocate or inflate:
 
-* ``max_bytes`` (default 512 MiB): the decompressed size of any one compressed part
+* ``max_bytes`` (default 256 MiB): the decompressed size of any one compressed part
   (an NPZ member, a PCD compressed block, LAZ point records, a zstd-compressed bag file,
   chunk or message).
 * ``max_points`` (default 10 million, about 40 s of a Tele-15): the points of one
   recording read whole. ``iter_chunks`` holds one chunk at a time and applies it to a chunk.
 
 A point costs about 75 bytes while it is read (the float64 result plus the decoded records),
-so with the defaults any file under 10 MB is read in well under 1 GB. Raise them by keyword,
+and a reader holds at most one budget of decompressed bytes beside its result, so with the
+defaults any file under 10 MB is read in under 1 GB (the tests measure the worst cases). Raise them by keyword,
 ``read(path, limits=Limits(max_points=50_000_000))``, ``limits={"max_bytes": 2 << 30}`` or
 ``read(path, max_bytes=...)``, or by environment variable, ``SPRINTBLUR_MAX_BYTES`` and
 ``SPRINTBLUR_MAX_POINTS`` (integers; a suffix K, M or G multiplies by 1024, 1024**2, 1024**3
@@ -23,7 +24,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, fields, replace
 
-DEFAULT_MAX_BYTES = 512 << 20
+DEFAULT_MAX_BYTES = 256 << 20
 DEFAULT_MAX_POINTS = 10_000_000
 ENV = {"max_bytes": "SPRINTBLUR_MAX_BYTES", "max_points": "SPRINTBLUR_MAX_POINTS"}
 _SUFFIX = {"max_bytes": 1024, "max_points": 1000}

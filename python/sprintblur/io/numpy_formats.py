@@ -117,6 +117,8 @@ def _npz_members(path, limits):
                     shape, fortran, dtype = _npy_header(fp, where)
                     start = fp.tell()
                     count, need = _nbytes(shape, dtype)
+                    if key == "points" and shape:   # before its bytes are read
+                        limits.check_points(path, "the .npz 'points' array", shape[0])
                     if start + need != info.file_size:
                         raise ValueError(f"{where}: shape {shape} of {dtype} needs {need} bytes, the member "
                                          f"holds {info.file_size - start}")

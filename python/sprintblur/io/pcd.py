@@ -162,14 +162,16 @@ def read_pcd(path, *, time_field=None, time_unit=None, require_time=False, limit
                 raw = lzf_codec.decompress(comp, usize)
             except ValueError as e:
                 raise ValueError(f"{path}: {e}") from None
-            rec = np.empty(n, dtype)
-            pos = 0
-            for nm in dtype.names:   # column after column
-                b = n * dtype[nm].itemsize
-                rec[nm] = np.frombuffer(raw, dtype=dtype[nm].base, count=n * max(1, int(np.prod(dtype[nm].shape))),
-                                        offset=pos).reshape(rec[nm].shape)
-                pos += b
-    fields = _fields(rec)
+            # Column after column: each field is a view of the decompressed bytes, not copied again.
+            fields, pos = {}, 0
+            for nm in dtype.names:
+                sub = dtype[nm]
+                v = np.frombuffer(raw, dtype=sub.base, count=n * max(1, int(np.prod(sub.shape))), offset=pos)
+                pos += n * sub.itemsize
+                if not nm.startswith("_pad"):
+                    fields[nm] = v.reshape((n,) + sub.shape)[:, 0] if sub.shape else v
+    if enc != "binary_compressed":
+        fields = _fields(rec)
     return recording_from_fields(fields, source=path, fmt="pcd", time_field=time_field, time_unit=time_unit,
                                  require_time=require_time, metadata=meta)
 
