@@ -146,7 +146,7 @@ def test_read_dispatch_by_content(tmp_path, rec):
         read(tmp_path / "junk.bin")
     with pytest.raises(FileNotFoundError):
         read(tmp_path / "missing.pcd")
-    with pytest.raises(TypeError, match="no option topic"):
+    with pytest.raises(ValueError, match="no option topic"):
         read(tmp_path / "a.ply", topic="/x")
     write_recording(tmp_path / "b.npz", rec)
     assert detect_format(tmp_path / "b.npz") == "npz"

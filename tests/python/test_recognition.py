@@ -259,7 +259,7 @@ def test_training_checkpoints_and_resumes(tmp_path):
     lines = [json.loads(s) for s in (tmp_path / "run" / "log.jsonl").read_text().splitlines()]
     assert [e["epoch"] for e in lines] == [1, 2]
     assert {"train_loss", "train_acc", "test_acc", "test_per_class", "seconds_per_step"} <= set(lines[0])
-    assert not list((tmp_path / "run").glob("*.tmp"))
+    assert sorted(os.listdir(tmp_path / "run")) == ["best.pt", "last.pt", "log.jsonl"]   # no temporary files
     # Both checkpoints export to inference weights that load and classify two classes.
     from sprintblur.recognition.train import export_weights
 
@@ -422,7 +422,12 @@ def test_cli_evaluate_modelnet_and_frames(tmp_path, capsys, test_split):
     assert main(["evaluate", "--frames", str(tmp_path / "f.npz"), "--repeats", "2", "--out", str(tmp_path / "t"),
                  "--overwrite"]) == 0
     assert main(["evaluate", "--frames", str(tmp_path / "f.npz"), "--out", str(tmp_path)]) == 2
+    assert "holds the input" in capsys.readouterr().err
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "notes.txt").write_text("keep")
+    assert main(["evaluate", "--frames", str(tmp_path / "f.npz"), "--out", str(tmp_path / "mine"), "--overwrite"]) == 2
     assert "did not write" in capsys.readouterr().err
+    assert os.listdir(tmp_path / "mine") == ["notes.txt"]
     np.savez(tmp_path / "bad.npz", oops=persons[0])
     assert main(["evaluate", "--frames", str(tmp_path / "bad.npz")]) == 2
     assert "method" in capsys.readouterr().err

@@ -86,13 +86,7 @@ def read_input(args):
     from ..io.read import read
 
     path = check_input_file(args.input, folder_ok=True)
-    opts = reader_options(args)
-    try:
-        return read(path, format=args.input_format, **opts)
-    except TypeError as e:
-        if opts and "option" in str(e):   # an option this format's reader does not take
-            raise ValueError(f"{path}: {e}") from None
-        raise
+    return read(path, format=args.input_format, **reader_options(args))
 
 
 def parse_lane_box(text):

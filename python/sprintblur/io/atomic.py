@@ -59,6 +59,11 @@ def _tmp_prefix(path, tag=TMP_TAG) -> str:
     return f".{os.path.basename(path)}{tag}{os.getpid()}-"
 
 
+def temp_prefix(path) -> str:
+    """The start of a temporary name for ``path`` that ``clean_leftovers`` recognises."""
+    return _tmp_prefix(os.fspath(path))
+
+
 def _alive(pid: int) -> bool:
     if pid == os.getpid():
         return True

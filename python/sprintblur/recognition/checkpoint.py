@@ -50,9 +50,12 @@ def _chmod_like_open(fd: int) -> None:
 
 def atomic_save(obj, path: str | os.PathLike) -> None:
     """torch.save of ``obj`` to a temporary file in the same folder, then renamed over the target."""
+    from ..io.atomic import clean_leftovers, temp_prefix
+
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
+    clean_leftovers(path)   # what a killed earlier save left
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=temp_prefix(path), suffix=".tmp")
     try:
         _chmod_like_open(fd)
         with os.fdopen(fd, "wb") as f:

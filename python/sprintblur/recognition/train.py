@@ -98,9 +98,11 @@ def train(config: TrainConfig, log=print) -> dict:
     if config.threads > 0:
         torch.set_num_threads(config.threads)
     out = Path(config.out)
-    out.mkdir(parents=True, exist_ok=True)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"{out} exists and is not a folder (the training output folder)")
     train_set = load_split(config.data, "train", config.classes, config.num_points)
     test_set = load_split(config.data, "test", config.classes, config.num_points)
+    out.mkdir(parents=True, exist_ok=True)   # only once the data is there: a failed start leaves nothing
     log(f"train {len(train_set.labels)} shapes {train_set.counts()}, test {len(test_set.labels)} shapes")
 
     torch.manual_seed(config.seed)
