@@ -17,6 +17,7 @@ import time
 
 import numpy as np
 
+from sprintblur.config import ChainConfig
 from sprintblur.pipeline import METHOD_STAGES
 from sprintblur.sim import default_recording, simulate
 from sprintblur.sim import simulator as sim_core
@@ -53,11 +54,13 @@ def score(rec, methods=METHODS):
     frames = frames_of(rec, "region")
     rows = {}
     for m in methods:
-        r = evaluate(rec, m, frames=frames)
+        # A curving runner leaves the Tele-15's narrow field of view: score the frames that see it.
+        r = evaluate(rec, m, frames=frames, config=ChainConfig(drop_sparse_frames=True))
         s = r["summary"]
         rows[m] = {h: {k: s[h][k] for k in ("mean_error", "p95_error", "chamfer_visible")}
                    for h in ("all", "first_half", "second_half")}
         rows[m]["ms_per_frame"] = 1e3 * method_cost(r["seconds_per_frame"], m)
+        rows[m]["frames"] = len(r["per_frame"])
     return rows
 
 
