@@ -274,7 +274,7 @@ def read_text(path, *, columns=None, x=None, y=None, z=None, time_column=None, t
         data = {nm: np.zeros(0) for nm in order}
     else:
         try:
-            arr = np.loadtxt(rows, delimiter=delim, dtype=np.float64, usecols=usecols, ndmin=2)
+            arr = np.loadtxt(rows, delimiter=delim, dtype=np.float64, usecols=usecols, ndmin=2, quotechar='"')
         except ValueError as e:
             raise ValueError(f"{path}: bad row in the text data ({e})") from None
         data = {nm: arr[:, i] for i, nm in enumerate(order)}
@@ -286,7 +286,8 @@ def read_text(path, *, columns=None, x=None, y=None, z=None, time_column=None, t
                 raise ValueError(f"{path}: time column {nm} holds NaN or inf")
             if nm.lower() == "time_ns" or np.abs(col_t).max() >= 2.0 ** 53:
                 try:
-                    col_t = np.loadtxt(rows, delimiter=delim, dtype=np.int64, usecols=(spec[nm],), ndmin=1)
+                    col_t = np.loadtxt(rows, delimiter=delim, dtype=np.int64, usecols=(spec[nm],), ndmin=1,
+                                       quotechar='"')
                 except ValueError as e:
                     raise ValueError(f"{path}: time column {nm} is not integer nanoseconds in int64 ({e})") from None
             elif (col_t == np.round(col_t)).all():

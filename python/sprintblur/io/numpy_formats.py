@@ -43,6 +43,8 @@ def _npy_header(fp, where):
         raise ValueError(f"{where}: not a readable .npy header ({type(e).__name__}: {e})") from None
     if dtype.hasobject:
         raise ValueError(f"{where}: .npy array of Python objects (pickles are refused)")
+    if dtype.itemsize == 0:
+        raise ValueError(f"{where}: .npy array of zero-size elements ({dtype})")
     if not all(isinstance(d, int) and d >= 0 for d in shape):
         raise ValueError(f"{where}: bad .npy shape {shape!r}")
     return shape, fortran, dtype
