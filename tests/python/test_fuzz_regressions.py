@@ -41,3 +41,28 @@ def test_finding_through_the_cli_exits_0_or_2(name):
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()) as err:
         code = main(["info", os.path.join(DATA, name)])
     assert code in (0, 2), err.getvalue()
+
+
+def test_the_harness_runs_every_seed_through_its_target(tmp_path):
+    """The fuzz targets and seed generator (fuzz/) work without atheris: every seed is accepted."""
+    import sys
+
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    sys.path.insert(0, os.path.join(root, "fuzz"))
+    try:
+        import make_seeds
+        from targets import FAMILIES, Target
+    finally:
+        sys.path.pop(0)
+    seeds = tmp_path / "seeds"
+    make_seeds.main(str(seeds))
+    meta = (seeds / "rosbag2-metadata.yaml").read_bytes()
+    for family in FAMILIES:
+        files = sorted((seeds / family).iterdir())
+        assert files, family
+        t = Target(family, ros2_metadata=meta if family == "rosbag2" else None)
+        try:
+            for f in files:
+                t(f.read_bytes())
+        finally:
+            t.close()
