@@ -354,6 +354,9 @@ def test_text_times_that_do_not_fit(tmp_path):
     _refused(p, "NaN or inf")
     p.write_text("x,y,z,time_ns\n1,2,3,99999999999999999999\n")
     _refused(p, "time column time_ns is not integer nanoseconds")
+    # Both ends of int64: the span from the first time does not fit.
+    p.write_text("x,y,z,time_ns\n1,2,3,-9000000000000000000\n1,2,3,9000000000000000000\n")
+    _refused(p, "more than 2\\*\\*63 ns")
 
 
 def test_livox_csv_timestamp_overflow(tmp_path):

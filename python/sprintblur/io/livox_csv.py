@@ -20,7 +20,7 @@ import numpy as np
 
 from . import options
 from .limits import resolve
-from .recording import TIME_NAMES, TIME_UNITS, PointRecording, add_ns, recording_from_fields
+from .recording import TIME_NAMES, TIME_UNITS, PointRecording, add_ns, recording_from_fields, seconds_since
 
 LIVOX_HEADER = ("Version", "Slot ID", "LiDAR Index", "Rsvd", "Error Code", "Timestamp Type", "Data Type",
                 "Timestamp", "X", "Y", "Z", "Reflectivity", "Tag")
@@ -93,7 +93,7 @@ def _livox_recording(path, rec, interval_ns, carry, origin):
     if origin is None:
         origin = int(t_ns.min()) if len(t_ns) else 0
     pts = np.stack([rec["x"], rec["y"], rec["z"]], axis=1)
-    r = PointRecording(pts, (t_ns - origin) * 1e-9, time_ns=t_ns, reflectivity=rec["refl"], tag=rec["tag"],
+    r = PointRecording(pts, seconds_since(t_ns, origin, source=path), time_ns=t_ns, reflectivity=rec["refl"], tag=rec["tag"],
                        device={"type": "livox", "lidar_index": sorted({int(v) for v in np.unique(rec["lidar"])})},
                        metadata={"format": "livox_csv", "time_origin_ns": origin,
                                  "time_source": "package timestamp + record position x point interval",

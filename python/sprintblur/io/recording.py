@@ -152,6 +152,16 @@ def add_ns(base, offsets, *, source, what) -> np.ndarray:
     return np.asarray(base, dtype=np.int64) + o.astype(np.int64)
 
 
+def seconds_since(time_ns, origin: int, *, source) -> np.ndarray:
+    """``(time_ns - origin) * 1e-9``, refused where the difference would wrap int64 (times more
+    than 292 years apart: a damaged timestamp)."""
+    t = np.asarray(time_ns, dtype=np.int64)
+    if t.size and (int(t.max()) - int(origin) > INT64_MAX or int(t.min()) - int(origin) < INT64_MIN):
+        raise ValueError(f"{source}: point times from {int(t.min())} to {int(t.max())} ns lie more than 2**63 ns "
+                         f"(292 years) from the time origin {int(origin)}; a damaged timestamp?")
+    return (t - np.int64(origin)) * 1e-9
+
+
 def _pick(names, wanted):
     low = {n.lower(): n for n in names}
     for w in wanted:
@@ -213,13 +223,13 @@ def recording_from_fields(fields: dict, *, source: str, fmt: str, time_field=Non
         if unit == "ns" and np.issubdtype(col.dtype, np.integer) and time_ns is None:
             time_ns = integer_ns(col, source=source, what=f"time field {tname}")
             origin = int(time_ns.min()) if n else 0
-            times = (time_ns - origin) * 1e-9
+            times = seconds_since(time_ns, origin, source=source)
             meta["time_origin_ns"] = origin
         meta["time_source"] = f"field {tname} ({unit})"
         used.add(tname)
     elif time_ns is not None:
         origin = int(time_ns.min()) if n else 0
-        times = (time_ns - origin) * 1e-9
+        times = seconds_since(time_ns, origin, source=source)
         meta["time_origin_ns"] = origin
         meta["time_source"] = f"field {ns_name} (ns)"
     else:

@@ -24,7 +24,7 @@ import numpy as np
 
 from . import options
 from .limits import resolve
-from .recording import PointRecording, add_ns, float_seconds_to_ns, integer_ns
+from .recording import PointRecording, add_ns, float_seconds_to_ns, integer_ns, seconds_since
 from .rosbag_limits import DecompressionLimit, bounded
 
 CUSTOM_POINT_MSG = """uint32 offset_time
@@ -392,7 +392,7 @@ def read_bag(path, *, topic=None, time_field=None, max_messages=None, limits=Non
             "time_source": parts[0][5]}
     if max_messages is not None:
         meta["limited_to_max_messages"] = int(max_messages)
-    return PointRecording(pts, (t_ns - origin) * 1e-9, time_ns=t_ns, device={"type": "livox" if
+    return PointRecording(pts, seconds_since(t_ns, origin, source=path), time_ns=t_ns, device={"type": "livox" if
                           _is_custom(msgtype) else "unknown"}, metadata=meta, **extras)
 
 
@@ -407,7 +407,7 @@ def iter_bag_recordings(path, *, topic=None, time_field=None, chunk_messages: in
         t_ns = np.concatenate([p[3] for p in parts])
         extras = {k: np.concatenate([p[4][k] for p in parts]) for k in ("reflectivity", "tag", "line")
                   if all(k in p[4] for p in parts)}
-        return PointRecording(np.concatenate([p[2] for p in parts]), (t_ns - origin) * 1e-9, time_ns=t_ns,
+        return PointRecording(np.concatenate([p[2] for p in parts]), seconds_since(t_ns, origin, source=path), time_ns=t_ns,
                               metadata={"format": "rosbag", "topic": parts[0][0], "msgtype": parts[0][1],
                                         "time_origin_ns": origin, "time_source": parts[0][5]}, **extras)
 
