@@ -68,7 +68,8 @@ case "$core" in
   *) echo "sanitize.sh: the tests would import $core, not the sanitized build" >&2; exit 1 ;;
 esac
 suites=(test_correction.py test_sor.py test_core_limits.py test_extraction.py)
-(cd "$build" && run_sanitized -m pytest -q -p no:cacheprovider --rootdir "$repo" \
+# --capture=sys: pytest's default fd capture would swallow a report written as the process dies.
+(cd "$build" && run_sanitized -m pytest -q -p no:cacheprovider --capture=sys --rootdir "$repo" \
   "${suites[@]/#/$repo/tests/python/}") 2>&1 | tee -a "$log" || failed=1
 check_log
 end=$(date +%s)
