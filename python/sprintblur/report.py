@@ -19,7 +19,8 @@ from typing import Mapping, Optional, Sequence
 import numpy as np
 
 METHOD_TITLES = {"none": "Original data", "sor": "SOR only", "previous": "Previous method [12]",
-                 "proposed": "Proposed correction"}
+                 "proposed": "Proposed correction", "deskew": "Deskew (per-point time)",
+                 "deskew+proposed": "Deskew + proposed"}
 
 
 def _pyplot():
@@ -131,12 +132,14 @@ def _fmt(v) -> str:
 
 def write_report(out_dir, results: Mapping, show_frames: Optional[Sequence[int]] = None,
                  tables: Optional[Mapping[str, Sequence[Mapping]]] = None, truth_frames: Optional[Sequence] = None,
-                 notes: Sequence[str] = (), overwrite: bool = False, protect: Sequence = ()) -> Path:
+                 notes: Sequence[str] = (), overwrite: bool = False, protect: Sequence = (),
+                 sprint=None) -> Path:
     """Write the report for ``results`` (method name -> SequenceResult) into ``out_dir``.
 
     ``tables`` maps a title to a list of row dicts (e.g. Tables I-III); ``truth_frames``, when
     given, adds each shown frame's ground-truth surface to its views. ``protect``: paths (the
-    input) that must not be inside the folder replaced.
+    input) that must not be inside the folder replaced. ``sprint``: a ``SprintAnalysis``, whose
+    profile (``sprint/``) the report links to.
     """
     from .io.atomic import output_folder
 
@@ -186,5 +189,14 @@ def write_report(out_dir, results: Mapping, show_frames: Optional[Sequence[int]]
         parts.append("<h2>Parameters</h2><pre>" + html.escape(json.dumps(meta["config"], indent=2)) + "</pre>"
                      "<p>Fitted curve: " + html.escape(json.dumps(meta["curve"], default=float)) + "</p>"
                      "<p>Per-frame values: <a href='parameters.csv'>parameters.csv</a></p></body></html>")
+        if sprint is not None:
+            from .sprint.profile_output import write_profile_files
+
+            (tmp / "sprint").mkdir()
+            write_profile_files(tmp / "sprint", sprint)
+            pr = sprint.profile
+            parts.insert(-1, "<h2>Sprint analysis</h2><p>" + html.escape(
+                f"MSS {pr['mss']:.2f} m/s, tau {pr['tau']:.2f} s, MAC {pr['mac']:.2f} m/s2") +
+                " (<a href='sprint/index.html'>the profile</a>)</p><img src='sprint/velocity.png'>")
         (tmp / "index.html").write_text("\n".join(parts))
     return out_dir

@@ -152,3 +152,18 @@ def load_and_run(args, methods):
                      extraction=extraction, t0=float(t.min()), check_plausible=not args.allow_implausible)
     job.mounting = mount
     return rec, job
+
+
+def sprint_analysis(points, times, **options):
+    """(SprintAnalysis or None, a one-line note) for the runner's points in track axes: the
+    figures a coach reads, or why they could not be had from this recording."""
+    from ..sprint import analyze_sprint
+
+    try:
+        a = analyze_sprint(points, times, **options)
+    except ValueError as e:
+        return None, f"sprint analysis: not possible on this recording ({e})"
+    pr = a.profile
+    splits = ", ".join(f"{s['distance']:g} m {s['time']:.2f} s" for s in pr["splits"] if s.get("observed"))
+    return a, (f"sprint analysis: MSS {pr['mss']:.2f} m/s, tau {pr['tau']:.2f} s, onset {pr['t_start']:.2f} s"
+               + (f"; splits {splits}" if splits else ""))

@@ -98,13 +98,20 @@ def run(args) -> int:
             print(f"{m:10s}{half:>7s}{s.get('n_points', float('nan')):8.0f}{s['mean_error']:10.3f}"
                   f"{s['p95_error']:9.3f}{s['chamfer_visible']:9.3f}{s['depth']:7.2f}{s['depth_true']:7.2f}{ms:10.2f}")
 
+    from ._common import sprint_analysis
+
+    sprint, sprint_note = sprint_analysis(pts[sel], times[sel])
+    truth = rec.config.sprint
+    print(f"\n{sprint_note} (simulated: MSS {truth.v_max:.2f} m/s, tau {truth.tau:.2f} s)")
+
     tables = {}
     if not args.no_recognition:
         tables = _recognition(results, metrics, args.repeats)
     notes = [f"Built-in recording: {rec!r}",
-             f"Runner extraction: precision {precision:.3f}, recall {recall:.3f} against the simulator's labels."]
+             f"Runner extraction: precision {precision:.3f}, recall {recall:.3f} against the simulator's labels.",
+             sprint_note]
     report = write_report(out, results, tables=tables, notes=notes, overwrite=overwrite,
-                          truth_frames=None)
+                          truth_frames=None, sprint=sprint)
     print(f"\nreport: {report}/index.html")
     return 0
 

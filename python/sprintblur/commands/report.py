@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import argparse
 
+from ..config import METHODS
+
 
 def register(sub) -> None:
     p = sub.add_parser(
@@ -37,14 +39,15 @@ def parse_frames(text):
 
 def run(args) -> int:
     from ..report import write_report
-    from ._common import load_and_run
+    from ._common import load_and_run, sprint_analysis
 
     from ..io.atomic import check_output_folder
 
     frames = parse_frames(args.frames)
     check_output_folder(args.output, args.overwrite, [args.input])
-    rec, job = load_and_run(args, ["none", "sor", "previous", "proposed"])
-    out = write_report(args.output, job.results, show_frames=frames, notes=job.notes, overwrite=args.overwrite,
-                       protect=[args.input])
+    rec, job = load_and_run(args, list(METHODS))
+    sprint, note = sprint_analysis(job.points, job.times)
+    out = write_report(args.output, job.results, show_frames=frames, notes=job.notes + [note],
+                       overwrite=args.overwrite, protect=[args.input], sprint=sprint)
     print(f"report written to {out}/index.html")
     return 0

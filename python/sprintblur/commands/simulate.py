@@ -6,6 +6,8 @@ import json
 import math
 from pathlib import Path
 
+from ..config import METHODS
+
 EPILOG = """examples:
   sprintblur simulate --out run1                 # the default run: 106 frames, seed 0
   sprintblur simulate --out fast --frames 40 --v-max 11 --seed 3
@@ -111,7 +113,7 @@ def run(args) -> int:
         from ..sim.evaluate import evaluate, frames_of
         frames = frames_of(rec, "region")
         summary["evaluation"] = {}
-        for method in ("none", "sor", "previous", "proposed"):
+        for method in METHODS:
             s = evaluate(rec, method, frames=frames)["summary"]
             summary["evaluation"][method] = {half: s[half] for half in ("first_half", "second_half")}
     if args.json:

@@ -167,15 +167,20 @@ velocity.csv, steps.csv, posture.csv.</p></body></html>"""
         fh.write(page)
 
 
+def write_profile_files(folder, analysis) -> None:
+    """Write the profile's files (JSON, CSV, plots, HTML) into an existing folder being built."""
+    pr = _clean(analysis.profile)
+    with open(os.path.join(folder, "profile.json"), "w") as fh:
+        json.dump(pr, fh, indent=1)
+    _tables(folder, pr)
+    _plots(folder, analysis)
+    _html(folder, pr)
+
+
 def write_profile(out_dir, analysis, *, overwrite: bool = False, protect=()) -> str:
-    """Write the analysis into the folder ``out_dir``; returns its path."""
+    """Write the analysis into the folder ``out_dir`` (published as a whole); returns its path."""
     from ..io.atomic import output_folder
 
-    pr = _clean(analysis.profile)
     with output_folder(out_dir, overwrite, protect, kind="sprint-profile") as tmp:
-        with open(os.path.join(tmp, "profile.json"), "w") as fh:
-            json.dump(pr, fh, indent=1)
-        _tables(tmp, pr)
-        _plots(tmp, analysis)
-        _html(tmp, pr)
+        write_profile_files(tmp, analysis)
     return os.fspath(out_dir)
