@@ -1,0 +1,137 @@
+"""``sprintblur live``: a Livox sensor's UDP stream -> the corrected runner, frame by frame."""
+from __future__ import annotations
+
+import argparse
+import os
+
+from ..config import METHODS
+
+
+def parse_hostport(text: str, default_port=None, what="--listen"):
+    host, sep, port = text.rpartition(":")
+    if not sep:
+        host, port = text, default_port
+    try:
+        port = int(port)
+    except (TypeError, ValueError):
+        raise ValueError(f"{what} must be HOST:PORT, got {text!r}") from None
+    if not 0 <= port <= 65535:
+        raise ValueError(f"{what}: port {port} is not in 0..65535")
+    return host or "0.0.0.0", port
+
+
+def add_stream_options(p) -> None:
+    p.add_argument("--method", choices=METHODS, default="proposed", help="what to apply (default proposed)")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--mount", metavar="X,Y,Z[,ROLL,PITCH,YAW]",
+                   help="sensor pose in track axes (m, deg); default 10 m behind the start line, 0.8 m up")
+    p.add_argument("--lane-box", metavar="X0,X1,Y0,Y1,Z0,Z1", help="keep only this box (track axes)")
+    p.add_argument("--config", metavar="JSON", help="chain parameters (see 'sprintblur info')")
+    p.add_argument("--background-s", type=float, default=1.0,
+                   help="seconds at the start from which the static scene is learnt (default 1.0)")
+    p.add_argument("--window-frames", type=int, default=10,
+                   help="runner frames the motion parameters are estimated over (default 10)")
+    p.add_argument("--format", choices=("pcd", "ply", "las", "laz", "csv", "npz"), default="pcd",
+                   help="frame files (default pcd)")
+
+
+def stream_config(args):
+    from ..config import ChainConfig
+    from ..extraction import ExtractionConfig
+    from ..live.stream import StreamConfig
+    from ..mounting import Mounting
+    from ._common import check_input_file, parse_lane_box
+
+    chain = ChainConfig.from_file(check_input_file(args.config, "JSON file")) if args.config else ChainConfig()
+    chain = chain.replace(drop_sparse_frames=True)
+    ext = ExtractionConfig()
+    if args.lane_box:
+        v = parse_lane_box(args.lane_box)
+        ext = ExtractionConfig(lane_box=((v[0], v[1]), (v[2], v[3]), (v[4], v[5])))
+    mount = Mounting.parse(args.mount) if args.mount else Mounting()
+    return StreamConfig(method=args.method, chain=chain, extraction=ext, mount=mount,
+                        background_s=args.background_s, window_frames=args.window_frames,
+                        min_frames=min(4, args.window_frames))
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "live", help="take a Livox sensor's stream and write the corrected runner as it runs",
+        description="Receives Livox SDK v1 data packets over UDP (from a sensor after the handshake, or from "
+                    "whatever sends them to --listen), keeps the raw stream as DIR/recording.lvx as it "
+                    "arrives, learns the static scene from the first seconds, finds the runner, cuts 50 ms "
+                    "frames, corrects each and writes it to DIR/frames/ as it completes, shows a status line "
+                    "and writes DIR/summary.json at the end. --from-file runs the same job over a recording "
+                    "(what live kept gives the same frames).",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="examples:\n"
+               "  sprintblur live --sensor 192.168.1.50 -o session1/ --duration 30\n"
+               "  sprintblur live --listen 127.0.0.1:56001 -o out/ --duration 10   # with sprintblur replay\n"
+               "  sprintblur live --from-file session1/recording.lvx -o again/")
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--sensor", metavar="IP", help="handshake with this sensor, then take its data")
+    src.add_argument("--listen", metavar="HOST:PORT", help="take data packets arriving here")
+    src.add_argument("--from-file", metavar="LVX", help="run the streaming job over a recording instead")
+    p.add_argument("-o", "--output", required=True, help="output folder (new or empty)")
+    p.add_argument("--duration", type=float, default=60.0, help="seconds to listen (default 60)")
+    p.add_argument("--idle-stop", type=float, default=None, metavar="S",
+                   help="stop S seconds after the last packet")
+    p.add_argument("--data-port", type=int, default=0,
+                   help="with --sensor: local port for the data (default: any free one, told in the handshake)")
+    p.add_argument("--sensor-port", type=int, default=65000, help="the sensor's command port (default 65000)")
+    p.add_argument("--discovery-port", type=int, default=55000, help="port of the sensor's broadcasts (default 55000)")
+    p.add_argument("--discovery-timeout", type=float, default=3.0, help="seconds to wait for a broadcast (default 3)")
+    p.add_argument("--point-interval-ns", type=int, default=None,
+                   help="time between points of a packet (default: from the device or data type)")
+    add_stream_options(p)
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..io.lvx import DeviceInfo
+    from ..live.receiver import LiveOptions, LiveSession
+
+    cfg = stream_config(args)
+    if args.from_file:
+        return _from_file(args, cfg)
+    if args.sensor:
+        import ipaddress
+
+        try:
+            ipaddress.IPv4Address(args.sensor)
+        except ValueError:
+            raise ValueError(f"--sensor must be an IPv4 address, got {args.sensor!r}") from None
+        from ..livox_sdk.sensor import local_ip_towards
+
+        listen = (local_ip_towards(args.sensor), args.data_port)
+    else:
+        listen = parse_hostport(args.listen)
+    m = cfg.mount
+    device = DeviceInfo(extrinsic_enable=1 if args.mount else 0, roll=m.roll, pitch=m.pitch, yaw=m.yaw,
+                        x=m.x, y=m.y, z=m.z)
+    opt = LiveOptions(args.output, listen=listen, sensor=args.sensor, sensor_port=args.sensor_port,
+                      discovery_port=args.discovery_port, discovery_timeout=args.discovery_timeout,
+                      duration=args.duration, idle_stop=args.idle_stop, frame_format=args.format,
+                      interval_ns=args.point_interval_ns, device=device)
+    s = LiveSession(opt, cfg).run()
+    print(f"{s['packets']} packets, {s['points']} points, {s['lost_packets']} lost; {s['frames']} frames, "
+          f"latency p50 {s['latency_ms_p50']} ms, p99 {s['latency_ms_p99']} ms; wrote {args.output}")
+    return 0
+
+
+def _from_file(args, cfg) -> int:
+    from ..io.writers import write_frames
+    from ..live.stream import run_lvx
+    from ._common import check_input_file
+
+    path = check_input_file(args.from_file)
+    job = run_lvx(path, cfg, interval_ns=args.point_interval_ns)
+    if not job.frames:
+        raise ValueError(f"{path}: no runner frames found")
+    from ..io.atomic import check_output_folder
+
+    check_output_folder(args.output, False, [path])
+    write_frames(os.path.join(args.output, "frames"), [{"points": f.points, "index": f.index} for f in job.frames],
+                 format=args.format, parameters=job.parameters(), protect=[path])
+    print(f"{len(job.frames)} frames from {path} to {args.output}")
+    return 0

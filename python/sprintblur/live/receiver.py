@@ -1,0 +1,269 @@
+"""The live session: a UDP socket taking Livox SDK v1 data packets -> the raw stream kept as LVX
+v1.1 as it arrives -> the streaming job on another thread -> frames written as they complete,
+a status line, ``summary.json`` at the end.
+
+The receiving thread does only the cheap part (parse the header, count, write the raw packet to
+the recording, queue it), so a processing backlog never loses packets; the socket's receive
+buffer is enlarged for the same reason.
+"""
+from __future__ import annotations
+
+import collections
+import json
+import math
+import os
+import socket
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+
+from ..io.lvx import DeviceInfo
+from ..livox_sdk import protocol as P
+from .lvx_stream import LvxStreamWriter
+from .stream import RESTART_BACK_NS, RESTART_GAP_NS, StreamConfig, StreamJob
+
+RECORDING_NAME = "recording.lvx"
+FRAMES_DIR = "frames"
+
+
+class PacketStats:
+    """Counts per stream (slot, LiDAR id, data type). Lost packets come from the timestamps: a
+    segment from its first to its last packet should hold ``span / period + 1`` packets (period:
+    points a packet x point interval); those not received are lost. A packet older than the
+    newest is ``reordered``; one already seen a ``duplicate`` (dropped). A jump back of more than
+    1 s or ahead by more than 5 s starts a new segment (``restarts``)."""
+
+    def __init__(self, interval_ns: Optional[int] = None, device_type: Optional[int] = None):
+        self.interval_ns, self.device_type = interval_ns, device_type
+        self.packets = self.points = self.bad = self.duplicates = self.reordered = self.restarts = 0
+        self.imu = 0
+        self._streams: dict = {}
+        self._closed_lost = 0
+
+    def interval(self, data_type: int) -> int:
+        return self.interval_ns or P.interval_for(data_type, self.device_type)
+
+    def add(self, pk: P.DataPacket) -> bool:
+        """Count one packet; False for a duplicate (to be dropped)."""
+        if pk.data_type == 6:
+            self.imu += 1
+            self.packets += 1
+            return True
+        key = (pk.slot, pk.lidar_id, pk.data_type)
+        ts = pk.timestamp_ns
+        seg = self._streams.get(key)
+        if seg is not None and (ts < seg["max"] - RESTART_BACK_NS or ts > seg["max"] + RESTART_GAP_NS):
+            self._closed_lost += self._lost(seg)
+            self.restarts += 1
+            seg = None
+        if seg is None:
+            seg = self._streams[key] = {"min": ts, "max": ts, "seen": set(),
+                                        "period": P.packet_period_ns(pk.data_type, self.interval(pk.data_type))}
+        if ts in seg["seen"]:
+            self.duplicates += 1
+            return False
+        if ts < seg["max"]:
+            self.reordered += 1
+        seg["seen"].add(ts)
+        seg["min"], seg["max"] = min(seg["min"], ts), max(seg["max"], ts)
+        self.packets += 1
+        _, n = P.lp.record_layout(pk.data_type)
+        self.points += n * P.lp.RETURNS[pk.data_type]
+        return True
+
+    @staticmethod
+    def _lost(seg) -> int:
+        expected = int(round((seg["max"] - seg["min"]) / seg["period"])) + 1
+        return max(expected - len(seg["seen"]), 0)
+
+    @property
+    def lost(self) -> int:
+        return self._closed_lost + sum(self._lost(s) for s in list(self._streams.values()))
+
+
+@dataclass
+class LiveOptions:
+    out_dir: str
+    listen: tuple = ("127.0.0.1", 56001)          # where the data packets arrive
+    sensor: Optional[str] = None                  # handshake with this sensor (else take what comes)
+    sensor_port: int = P.SENSOR_COMMAND_PORT
+    discovery_port: int = P.BROADCAST_PORT
+    discovery_timeout: float = 3.0
+    duration: float = 10.0
+    idle_stop: Optional[float] = None             # stop this long after the last packet
+    frame_format: str = "pcd"
+    interval_ns: Optional[int] = None
+    device: DeviceInfo = field(default_factory=DeviceInfo)
+    status: object = None                         # a stream for the status line (None: stderr)
+    status_every: float = 1.0
+
+
+class LiveSession:
+    def __init__(self, options: LiveOptions, config: Optional[StreamConfig] = None):
+        self.opt = options
+        self.cfg = config or StreamConfig()
+        out = os.fspath(options.out_dir)
+        if os.path.exists(out) and (not os.path.isdir(out) or os.listdir(out)):
+            raise FileExistsError(f"{out} exists and is not an empty folder")
+        if options.frame_format not in ("pcd", "ply", "las", "laz", "csv", "npz"):
+            raise ValueError(f"unknown frame format {options.frame_format!r}")
+        if not (math.isfinite(options.duration) and options.duration > 0):
+            raise ValueError(f"duration must be a finite number of seconds > 0, got {options.duration!r}")
+        self.out = out
+        self.stats = PacketStats(options.interval_ns, options.device.device_type)
+        self.queue: collections.deque = collections.deque()
+        self.stop = threading.Event()
+        self.received_any = threading.Event()
+        self.last_packet = None
+        self.sensor_info = None
+        self.written = []
+        self.write_errors = 0
+
+    # --------------------------------------------------------------- threads
+    def _receive(self, sock, writer):
+        sock.settimeout(0.1)
+        while not self.stop.is_set():
+            try:
+                data = sock.recv(65536)
+            except socket.timeout:
+                continue
+            except OSError:
+                break
+            wall = time.monotonic()
+            try:
+                pk = P.parse_data_packet(data)
+            except ValueError:
+                self.stats.bad += 1
+                continue
+            if not self.stats.add(pk):
+                continue
+            writer.add(data, pk.timestamp_ns)
+            self.last_packet = wall
+            self.received_any.set()
+            self.queue.append((pk, wall))
+
+    def _write_frame(self, frame):
+        from ..io.writers import FORMATS, write_recording
+
+        name = os.path.join(self.out, FRAMES_DIR, f"frame_{frame.index:05d}{FORMATS[self.opt.frame_format]}")
+        try:
+            write_recording(name, {"points": frame.points}, format=self.opt.frame_format)
+            self.written.append(name)
+        except (OSError, ValueError):
+            self.write_errors += 1
+
+    # --------------------------------------------------------------- run
+    def run(self) -> dict:
+        opt = self.opt
+        os.makedirs(os.path.join(self.out, FRAMES_DIR), exist_ok=True)
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 8 << 20)
+        sock.bind(tuple(opt.listen))
+        data_port = sock.getsockname()[1]
+        client = None
+        writer = LvxStreamWriter(os.path.join(self.out, RECORDING_NAME), opt.device,
+                                 int(round(self.cfg.chain.frame_duration * 1e3)))
+        job = StreamJob(self.cfg, on_frame=self._write_frame)
+        rx = threading.Thread(target=self._receive, args=(sock, writer), name="live-receive", daemon=True)
+        t_start = time.monotonic()
+        cpu0 = time.process_time()
+        try:
+            if opt.sensor is not None:
+                from ..livox_sdk.sensor import SensorClient, wait_for_broadcast
+
+                self.sensor_info = wait_for_broadcast(opt.sensor, opt.discovery_port, opt.discovery_timeout)
+                client = SensorClient(opt.sensor, data_port, sensor_port=opt.sensor_port,
+                                      host_ip=opt.listen[0] if opt.listen[0] not in ("", "0.0.0.0") else None)
+                client.connect()
+            rx.start()
+            if client is not None:
+                client.sampling(True)
+            end = t_start + opt.duration
+            next_status = t_start + opt.status_every
+            while True:
+                now = time.monotonic()
+                if now >= end:
+                    break
+                if opt.idle_stop is not None and self.last_packet is not None and now - self.last_packet > opt.idle_stop:
+                    break
+                if self.queue:
+                    while self.queue:
+                        pk, wall = self.queue.popleft()
+                        job.add_packet(pk, self.stats.interval(pk.data_type), wall)
+                else:
+                    time.sleep(0.002)
+                if now >= next_status:
+                    self._status(job, now - t_start)
+                    next_status += opt.status_every
+        finally:
+            if client is not None:
+                try:
+                    client.sampling(False)
+                except (ConnectionError, OSError):
+                    pass
+            self.stop.set()
+            rx.join(timeout=2.0)
+            sock.close()
+            while self.queue:
+                pk, wall = self.queue.popleft()
+                job.add_packet(pk, self.stats.interval(pk.data_type), wall)
+            job.finish()
+            recording = writer.close()
+            if client is not None:
+                client.close()
+        elapsed = time.monotonic() - t_start
+        cpu = time.process_time() - cpu0
+        self._status(job, elapsed, final=True)
+        return self._summary(job, recording, elapsed, cpu, client)
+
+    def _status(self, job, elapsed, final=False):
+        stream = self.opt.status if self.opt.status is not None else sys.stderr
+        s = self.stats
+        last = job.frames[-1] if job.frames else None
+        lat = f"{1e3 * last.latency_s:.0f} ms" if last is not None else "-"
+        speed = f"{last.speed:.1f} m/s" if last is not None and np.isfinite(last.speed) else "-"
+        line = (f"{elapsed:6.1f}s  {s.packets / max(elapsed, 1e-9):6.0f} pk/s  {s.points / max(elapsed, 1e-9):8.0f} pt/s  "
+                f"lost {s.lost}  frames {len(job.frames)}  latency {lat}  runner {'yes' if last else 'no'}  "
+                f"speed {speed}")
+        tty = hasattr(stream, "isatty") and stream.isatty()
+        stream.write(("\r" + line if tty else line + "\n") + ("\n" if final and tty else ""))
+        stream.flush()
+
+    def _summary(self, job, recording, elapsed, cpu, client) -> dict:
+        from ..io.atomic import atomic_open
+        from ..io.writers import write_table
+
+        frames = job.frames
+        if frames:
+            write_table(os.path.join(self.out, FRAMES_DIR, "frames"), job.parameters(),
+                        extra={"method": self.cfg.method, "format": self.opt.frame_format})
+        steady = [1e3 * f.latency_s for f in frames if not f.held]
+        allv = [1e3 * f.latency_s for f in frames]
+
+        def pct(v, q):
+            return float(np.percentile(v, q)) if v else None
+
+        s = self.stats
+        summary = {
+            "packets": s.packets, "points": s.points, "lost_packets": s.lost, "bad_packets": s.bad,
+            "duplicate_packets": s.duplicates, "reordered_packets": s.reordered, "late_packets": job.late,
+            "restarts": s.restarts, "imu_packets": s.imu,
+            "frames": len(frames), "frames_closed": job.frames_closed, "frames_without_runner": job.frames_without_runner,
+            "frames_held": sum(f.held for f in frames), "frame_write_errors": self.write_errors,
+            "latency_ms_p50": pct(steady, 50), "latency_ms_p99": pct(steady, 99), "latency_ms_max": max(steady, default=None),
+            "latency_ms_p99_all_frames": pct(allv, 99),
+            "top_speed_m_s": float(np.nanmax([f.speed for f in frames])) if any(np.isfinite(f.speed) for f in frames) else None,
+            "method": self.cfg.method, "seconds": elapsed, "cpu_seconds": cpu, "cpu_share": cpu / max(elapsed, 1e-9),
+            "process_cpu_seconds": job.process_seconds, "chain_fallbacks": job.chain_fallbacks,
+            "recording": os.path.basename(recording), "frames_dir": FRAMES_DIR,
+            "sensor": None if self.opt.sensor is None else {
+                "ip": self.opt.sensor, "discovered": self.sensor_info, "heartbeats": client.heartbeats if client else 0,
+                "heartbeat_acks": client.heartbeat_acks if client else 0},
+        }
+        with atomic_open(os.path.join(self.out, "summary.json"), "w", encoding="utf-8") as f:
+            json.dump(summary, f, indent=1)
+        return summary

@@ -1,0 +1,455 @@
+"""The streaming job: packets in arrival order -> background -> the runner -> 50 ms frames ->
+the chain (any method) -> each frame as soon as it is complete.
+
+Every decision depends only on the sequence of packets, never on the wall clock or on how they
+were grouped on the way, so the same packets give the same frames bit for bit: the live command
+feeds it from the UDP socket, ``run_lvx`` from the recording the live command kept (packets in
+the order they arrived), and both write the same frames.
+
+* Time: package timestamps in integer ns; frame k of a segment holds the points with
+  ``origin + k * 50 ms <= t < origin + (k + 1) * 50 ms`` (``origin``: the segment's first packet).
+  A frame closes once a packet ``lateness`` past its end has arrived (packets reordered on the
+  wire within that still count); a packet for a frame already closed is counted late and left
+  out. A timestamp that jumps back more than 1 s or forward more than 5 s starts a new segment (a
+  sensor that stopped and restarted): open frames are closed, the runner's track starts again.
+* Background: voxel occupancy over the first ``background_s`` seconds (the runner in the blocks,
+  before the start), in windows of ``background_window``; a voxel occupied in at least
+  ``static_fraction`` of them is static scene. Frames of that period are held and processed once
+  the model exists.
+* Runner: per frame, the points outside the static voxels (and inside the lane box, if any) are
+  split into Euclidean clusters (the C++ core) and followed with the constant-velocity
+  prediction of ``sprintblur.extraction``.
+* Chain: SOR per frame (k = 10, l = 2.0), then r_t from the displacement curve fitted over the
+  last ``window_frames`` runner frames and y_t, z_t from their head track (the estimates of
+  ``pipeline.process_frames`` over that window, causal); the correction of the newest frame.
+  The first ``min_frames`` runner frames are held until the window can be fitted. The deskew
+  methods run ``pipeline.process_frames`` over the window and take its newest frame.
+"""
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from dataclasses import dataclass, field
+from typing import Callable, Optional
+
+import numpy as np
+
+from .. import _core, extraction, filters
+from ..config import METHODS, ChainConfig
+from ..extraction import ExtractionConfig
+from ..frames import Frame
+from ..head import head_track, lateral_vertical_thresholds
+from ..motion import centroid_track, fit_displacement_curve, frame_displacement, radius_per_frame
+from ..mounting import Mounting
+from ..pipeline import DESKEW_METHODS, process_frames
+
+RESTART_BACK_NS = 1_000_000_000
+RESTART_GAP_NS = 5_000_000_000
+_KEY_BITS = 21
+_KEY_OFF = 1 << (_KEY_BITS - 1)
+
+
+@dataclass(frozen=True)
+class StreamConfig:
+    method: str = "proposed"
+    chain: ChainConfig = field(default_factory=lambda: ChainConfig(drop_sparse_frames=True))
+    extraction: ExtractionConfig = field(default_factory=ExtractionConfig)
+    mount: Mounting = field(default_factory=Mounting)
+    extract: bool = True
+    background_s: float = 1.0
+    background_window: float = 0.2
+    background_angle_deg: float = 0.25
+    lateness_s: float = 0.01
+    window_frames: int = 10
+    min_frames: int = 4
+
+    def __post_init__(self):
+        if self.method not in METHODS:
+            raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
+        for name in ("background_s", "background_window"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
+        if not (math.isfinite(self.lateness_s) and 0 <= self.lateness_s <= 1):
+            raise ValueError(f"lateness_s must be in [0, 1] s, got {self.lateness_s!r}")
+        if not (2 <= self.min_frames <= self.window_frames):
+            raise ValueError("need 2 <= min_frames <= window_frames")
+        if self.chain.curve == "sprint" and self.min_frames < 4:
+            raise ValueError("the sprint curve needs min_frames >= 4 (3 displacements)")
+
+
+@dataclass
+class StreamFrame:
+    """One corrected frame as it leaves the chain."""
+
+    index: int
+    t_ref: float
+    points: np.ndarray           # corrected, track axes
+    r_t: float
+    y_t: float
+    z_t: float
+    n_raw: int
+    n_sor: int
+    centroid: np.ndarray
+    head: np.ndarray
+    speed: float                 # m/s from the last two centroids (NaN for the first)
+    latency_s: float = float("nan")
+    held: bool = False           # waited for the background model or the first window
+
+    @property
+    def n_out(self) -> int:
+        return int(self.points.shape[0])
+
+
+def _keys(points: np.ndarray, size: float):
+    cells = np.floor(points / size)
+    ok = (np.abs(cells) < _KEY_OFF - 1).all(axis=1)
+    c = np.where(ok[:, None], cells, 0).astype(np.int64) + _KEY_OFF
+    return (c[:, 0] << (2 * _KEY_BITS)) | (c[:, 1] << _KEY_BITS) | c[:, 2], ok
+
+
+def _occupancy_static(keys, t, window, static_fraction):
+    """Sorted keys occupied in at least ``static_fraction`` of the time windows holding points."""
+    if keys.size == 0:
+        return np.zeros(0, np.int64)
+    win = np.floor((t - t.min()) / window).astype(np.int64)
+    win = np.unique(win, return_inverse=True)[1].reshape(-1)
+    n_win = int(win.max()) + 1
+    vox, dense = np.unique(keys, return_inverse=True)       # dense ids < N: the product fits
+    pairs = np.unique(dense.reshape(-1) * n_win + win)
+    counts = np.bincount(pairs // n_win, minlength=vox.size)
+    return vox[counts >= static_fraction * n_win]
+
+
+def _contains(sorted_keys, keys):
+    if sorted_keys.size == 0:
+        return np.zeros(keys.shape, bool)
+    pos = np.clip(np.searchsorted(sorted_keys, keys), 0, sorted_keys.size - 1)
+    return sorted_keys[pos] == keys
+
+
+class BackgroundModel:
+    """Static scene from occupancy over time windows, learnt once from the first seconds.
+
+    Two grids, a point being background when it falls in a static cell of either: voxels in track
+    axes (``voxel_size``: the ground and everything near) and, for the far scene where the scan is
+    sparse per voxel, cells of the sensor's view (``angle_deg`` of azimuth and elevation, by
+    ``voxel_size`` of range; a range bin either side counts too, for surfaces on a bin boundary).
+    """
+
+    def __init__(self, points_track, points_sensor, times, voxel_size, window, static_fraction,
+                 angle_deg: float = 0.25):
+        self.voxel_size, self.angle = voxel_size, np.radians(angle_deg)
+        keys, ok = _keys(points_track, voxel_size)
+        self.static = _occupancy_static(keys[ok], times[ok], window, static_fraction)
+        keys, ok = self._view_keys(points_sensor)
+        self.static_view = _occupancy_static(keys[ok], times[ok], window, static_fraction)
+
+    def _view_keys(self, p, shift=0):
+        rng = np.linalg.norm(p, axis=1)
+        az = np.arctan2(p[:, 1], p[:, 0])
+        el = np.arctan2(p[:, 2], np.hypot(p[:, 0], p[:, 1]))
+        cells = np.stack([np.floor(az / self.angle), np.floor(el / self.angle),
+                          np.floor(rng / self.voxel_size) + shift], axis=1)
+        ok = (np.abs(cells) < _KEY_OFF - 1).all(axis=1)
+        c = np.where(ok[:, None], cells, 0).astype(np.int64) + _KEY_OFF
+        return (c[:, 0] << (2 * _KEY_BITS)) | (c[:, 1] << _KEY_BITS) | c[:, 2], ok
+
+    def mask(self, points_track, points_sensor) -> np.ndarray:
+        keys, ok = _keys(points_track, self.voxel_size)
+        out = ok & _contains(self.static, keys)
+        for shift in (0, -1, 1):
+            keys, ok = self._view_keys(points_sensor, shift)
+            out |= ok & _contains(self.static_view, keys)
+        return out
+
+
+class StreamJob:
+    """Feed packets with ``add_packet`` (or points with ``add_points``), then ``finish``.
+
+    ``on_frame(StreamFrame)`` is called for each frame as it completes. Counts: ``late`` (packets
+    for frames already closed), ``segments`` (sensor restarts + 1), ``frames_closed``,
+    ``frames_without_runner``, ``chain_fallbacks`` (windows the curve could not be fitted to; r_t
+    from the median displacement instead).
+    """
+
+    def __init__(self, config: Optional[StreamConfig] = None, on_frame: Optional[Callable] = None,
+                 clock=time.monotonic):
+        self.cfg = config or StreamConfig()
+        self.on_frame = on_frame
+        self.clock = clock
+        self.frame_ns = int(round(self.cfg.chain.frame_duration * 1e9))
+        self.late_ns = int(round(self.cfg.lateness_s * 1e9))
+        self.frames: list[StreamFrame] = []
+        self.late = 0
+        self.segments = 0
+        self.frames_closed = 0
+        self.frames_without_runner = 0
+        self.chain_fallbacks = 0
+        self.process_seconds = 0.0
+        self.background: Optional[BackgroundModel] = None
+        self._bg_pts: list = []
+        self._bg_t: list = []
+        self._held: list = []            # closed frames waiting for the background model
+        self._open: dict = {}            # frame index -> [points list, times list]
+        self._origin = None              # ns of the segment's first packet
+        self._base = 0                   # frame index of the segment's frame 0
+        self._closed_upto = -1           # highest frame index closed
+        self._watermark = None
+        self._t0_ns = None               # ns of the first packet ever: times are seconds from it
+        self._clock_offset = math.inf    # min(wall - sensor) over packets: sensor time -> wall time
+        self._reset_track()
+
+    # ------------------------------------------------------------------ input
+    def add_packet(self, packet, interval_ns: int, wall: Optional[float] = None) -> None:
+        """A ``livox_sdk.DataPacket`` (IMU packets are ignored)."""
+        if packet.data_type == 6:
+            return
+        dec = packet.decode(interval_ns)
+        self.add_points(dec["points"], dec["time_ns"], packet.timestamp_ns, wall)
+
+    def add_points(self, points_sensor, time_ns, package_ns: int, wall: Optional[float] = None) -> None:
+        wall = self.clock() if wall is None else wall
+        package_ns = int(package_ns)
+        self._clock_offset = min(self._clock_offset, wall - package_ns * 1e-9)
+        if self._origin is None:
+            self._start_segment(package_ns)
+        elif package_ns < self._watermark - RESTART_BACK_NS or package_ns > self._watermark + RESTART_GAP_NS:
+            self._close_all()
+            self._start_segment(package_ns)
+        pts = np.asarray(points_sensor, dtype=np.float64)
+        tns = np.asarray(time_ns, dtype=np.int64)
+        valid = np.any(pts != 0.0, axis=1)
+        pts, tns = pts[valid], tns[valid]
+        k = self._base + (tns - self._origin) // self.frame_ns
+        if k.size and int(k.min()) <= self._closed_upto:
+            self.late += 1
+            keep = k > self._closed_upto
+            pts, tns, k = pts[keep], tns[keep], k[keep]
+        if pts.size:
+            track = self.cfg.mount.to_track(pts)
+            t = (tns - self._t0_ns) * 1e-9
+            if self.background is None:
+                self._bg_pts.append((track, pts))
+                self._bg_t.append(t)
+            for kk in np.unique(k):
+                sel = k == kk
+                slot = self._open.setdefault(int(kk), [[], [], []])
+                slot[0].append(track[sel])
+                slot[1].append(t[sel])
+                slot[2].append(pts[sel])
+        self._watermark = max(self._watermark, package_ns)
+        if self.background is None and self._watermark - self._t0_ns >= self.cfg.background_s * 1e9:
+            self._learn_background()
+        self._close_due()
+
+    def finish(self) -> list:
+        """Close every open frame and emit what is held; returns all frames."""
+        self._close_all()
+        if self.background is None and self._bg_pts:
+            self._learn_background()
+        self._flush_window(force=True)
+        return self.frames
+
+    # ------------------------------------------------------------------ frames
+    def _start_segment(self, package_ns):
+        if self._t0_ns is None:
+            self._t0_ns = package_ns
+            # Frame boundaries of the first segment at multiples of the frame from its first packet.
+            self._base = 0
+        else:
+            self._base = self._closed_upto + 1
+            self._reset_track()
+        self._origin = package_ns
+        self._watermark = package_ns
+        self.segments += 1
+
+    def _frame_end_ns(self, k):
+        return self._origin + (k - self._base + 1) * self.frame_ns
+
+    def _close_due(self):
+        for k in sorted(self._open):
+            if self._frame_end_ns(k) + self.late_ns <= self._watermark:
+                self._close(k)
+            else:
+                break
+
+    def _close_all(self):
+        for k in sorted(self._open):
+            self._close(k)
+
+    def _close(self, k):
+        pts_l, t_l, sensor_l = self._open.pop(k)
+        self._closed_upto = max(self._closed_upto, k)
+        self.frames_closed += 1
+        end_wall = self._frame_end_ns(k) * 1e-9 + self._clock_offset
+        t_start = (self._frame_end_ns(k) - self.frame_ns - self._t0_ns) * 1e-9
+        frame = (k, t_start, np.concatenate(pts_l), np.concatenate(t_l), np.concatenate(sensor_l), end_wall)
+        if self.background is None:
+            self._held.append(frame)
+        else:
+            self._process(frame, held=False)
+
+    def _learn_background(self):
+        e = self.cfg.extraction
+        track = np.concatenate([a for a, _ in self._bg_pts]) if self._bg_pts else np.zeros((0, 3))
+        sensor = np.concatenate([b for _, b in self._bg_pts]) if self._bg_pts else np.zeros((0, 3))
+        t = np.concatenate(self._bg_t) if self._bg_t else np.zeros(0)
+        self.background = BackgroundModel(track, sensor, t, e.voxel_size, self.cfg.background_window,
+                                          e.static_fraction, self.cfg.background_angle_deg)
+        self._bg_pts, self._bg_t = [], []
+        held, self._held = self._held, []
+        for frame in held:
+            self._process(frame, held=True)
+
+    # ------------------------------------------------------------------ runner
+    def _reset_track(self):
+        self._history: list = []
+        self._window: list = []          # Frame objects of the runner, cleaned by SOR
+        self._pending: list = []         # runner frames not yet emitted
+        self._last_centroid = None
+
+    def _runner(self, pts, sensor, t_ref):
+        if not self.cfg.extract:
+            return np.arange(len(pts))
+        e = self.cfg.extraction
+        cand = ~self.background.mask(pts, sensor)
+        if e.lane_box is not None:
+            box = np.asarray(e.lane_box, dtype=float)
+            cand &= ((pts >= box[:, 0]) & (pts <= box[:, 1])).all(axis=1)
+        idx = np.flatnonzero(cand)
+        if idx.size < e.min_points:
+            return np.zeros(0, np.int64)
+        labels = _core.euclidean_clusters(pts[idx], e.cluster_tolerance, e.min_cluster_points)
+        chosen = idx[extraction._follow(pts[idx], labels, self._history, t_ref, e)]
+        if chosen.size < e.min_points:
+            return np.zeros(0, np.int64)
+        self._history = (self._history + [(t_ref, pts[chosen].mean(axis=0))])[-2:]
+        return np.sort(chosen)
+
+    def _process(self, frame, held):
+        c0 = time.process_time()
+        k, t_start, pts, t, sensor, end_wall = frame
+        fd = self.cfg.chain.frame_duration
+        t_ref = t_start + 0.5 * fd
+        chosen = self._runner(pts, sensor, t_ref)
+        cfg = self.cfg.chain
+        need = cfg.sor_k + 1 if cfg.sor_definition == "pcl" else max(cfg.sor_k, 2)
+        if chosen.size < max(need, 1):
+            self.frames_without_runner += 1
+        else:
+            fr = Frame(k, t_start, t_start + fd, pts[chosen], t[chosen], chosen)
+            keep = filters.statistical_outlier_mask(fr.points, cfg.sor_k, cfg.sor_std_ratio, cfg.sor_definition)
+            self._window = (self._window + [(fr, keep)])[-self.cfg.window_frames:]
+            self._pending.append((fr, keep, end_wall, held))
+            self._flush_window()
+        self.process_seconds += time.process_time() - c0
+
+    # ------------------------------------------------------------------ chain
+    def _estimate(self, cleaned, t_ref):
+        cfg = self.cfg.chain
+        cen = centroid_track(cleaned)
+        disp = frame_displacement(cen, t_ref)
+        comp = disp.component(cfg.displacement_component)
+        try:
+            with warnings.catch_warnings():      # a short window often leaves the covariance unknown
+                warnings.simplefilter("ignore")
+                curve = fit_displacement_curve(disp.t, comp, cfg.curve, cfg.frame_duration, cfg.poly_degree)
+            r_t = radius_per_frame(curve, t_ref, cfg.r_scale, cfg.r_min)
+        except ValueError:
+            self.chain_fallbacks += 1
+            r_t = np.full(len(cleaned), max(cfg.r_scale * float(np.median(comp)), cfg.r_min))
+        head = head_track(cleaned, cen, cfg.head_min_height, cfg.head_radius)
+        y_t, z_t = lateral_vertical_thresholds(head, cfg.smoothing_window, cfg.threshold_floor)
+        return cen, head, r_t, y_t, z_t
+
+    def _flush_window(self, force=False):
+        if not self._pending:
+            return
+        n = len(self._window)
+        if n < self.cfg.min_frames and not (force and n >= 2):
+            if force:                       # a single runner frame at the end: SOR only
+                self._pending = []
+            return
+        cfg, method = self.cfg.chain, self.cfg.method
+        frames = [f for f, _ in self._window]
+        cleaned = [f.points[m] for f, m in self._window]
+        t_ref = np.array([f.t_ref for f in frames])
+        cen, head, r_t, y_t, z_t = self._estimate(cleaned, t_ref)
+        desk = None
+        if method in DESKEW_METHODS:
+            desk = process_frames(frames, t_ref, method, cfg)
+        pos = {f.index: i for i, f in enumerate(frames)}
+        for fr, keep, end_wall, held in self._pending:
+            i = pos[fr.index]
+            if method == "none":
+                out = fr.points
+            elif method == "sor":
+                out = cleaned[i]
+            elif method == "previous":
+                out = filters.correct_frame(cleaned[i], float(r_t[i]))
+            elif method == "proposed":
+                out = filters.correct_frame(cleaned[i], float(r_t[i]), float(y_t[i]), float(z_t[i]))
+            else:
+                out = desk.frames[i]
+                r_t, y_t, z_t = desk.params.r_t, desk.params.y_t, desk.params.z_t
+            speed = float("nan")
+            if i > 0 and np.isfinite(cen[i - 1]).all():
+                speed = float(abs(cen[i, 0] - cen[i - 1, 0]) / (t_ref[i] - t_ref[i - 1]))
+            sf = StreamFrame(int(fr.index), float(fr.t_ref), np.asarray(out, dtype=np.float64), float(r_t[i]),
+                             float(y_t[i]), float(z_t[i]), len(fr.points), int(keep.sum()), cen[i], head[i], speed,
+                             held=held or len(self._pending) > 1)
+            sf.latency_s = self.clock() - end_wall
+            self.frames.append(sf)
+            if self.on_frame is not None:
+                self.on_frame(sf)
+        self._pending = []
+
+    # ------------------------------------------------------------------ results
+    def parameters(self) -> dict:
+        """Per-frame columns of the frames emitted (as ``FrameParameters.as_table``)."""
+        f = self.frames
+        cols = {"frame_index": np.array([x.index for x in f], np.int64), "t_ref": np.array([x.t_ref for x in f]),
+                "r_t": np.array([x.r_t for x in f]), "y_t": np.array([x.y_t for x in f]),
+                "z_t": np.array([x.z_t for x in f]), "n_raw": np.array([x.n_raw for x in f], np.int64),
+                "n_sor": np.array([x.n_sor for x in f], np.int64), "n_out": np.array([x.n_out for x in f], np.int64)}
+        cen = np.array([x.centroid for x in f]).reshape(-1, 3)
+        head = np.array([x.head for x in f]).reshape(-1, 3)
+        for a, name in enumerate("xyz"):
+            cols[f"centroid_{name}"] = cen[:, a]
+            cols[f"head_{name}"] = head[:, a]
+        cols["speed"] = np.array([x.speed for x in f])
+        return cols
+
+
+def iter_lvx_packets(path):
+    """(packet bytes without the device index, timestamp ns, devices) of an LVX v1.1 file in file
+    order; a last frame cut short (a recording that was killed) gives its whole packages."""
+    import mmap
+
+    from ..io import livox_points as lp
+    from ..io.lvx_reader import index_lvx
+
+    index = index_lvx(path, allow_truncated=True)
+    if index.generation != 1:
+        raise ValueError(f"{path}: only LVX v1.1 packages are Livox SDK v1 data packets")
+    if len(index.package_offset) == 0:
+        return
+    with open(path, "rb") as f, mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as mm:
+        for off, dt, ns in zip(index.package_offset.tolist(), index.package_header["data_type"].tolist(),
+                               index.package_ns.tolist()):
+            yield mm[off + 1:off + lp.package_size(dt)], ns, index.devices
+
+
+def run_lvx(path, config: Optional[StreamConfig] = None, on_frame=None, interval_ns: Optional[int] = None):
+    """The streaming job over a recorded LVX file, packets in file order (what ``live`` kept)."""
+    from ..livox_sdk.protocol import interval_for, parse_data_packet
+
+    job = StreamJob(config, on_frame)
+    for raw, _ns, devices in iter_lvx_packets(path):
+        pk = parse_data_packet(raw)
+        step = interval_ns or interval_for(pk.data_type, devices[0]["type_code"] if devices else None)
+        job.add_packet(pk, step, wall=0.0)
+    job.finish()
+    return job
