@@ -1,7 +1,12 @@
 #!/usr/bin/env bash
-# Every test: set everything up, build and run the C++ tests (CTest), then the Python tests.
+# Every test: set everything up, build and run the C++ tests (CTest), the Python tests, the core
+# under AddressSanitizer + UndefinedBehaviorSanitizer, and a short fuzzing pass over every reader.
+#   bash scripts/test.sh            everything (what CI runs)
+#   bash scripts/test.sh --quick    CTest and the Python tests not marked slow, nothing else
 set -euo pipefail
 cd "$(dirname "$0")/.."
+quick=0
+[[ ${1:-} == --quick ]] && quick=1
 bash scripts/setup.sh
 PYTHON=${PYTHON:-python3}
 build=build/cpp-tests
@@ -10,4 +15,12 @@ cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=Release -DSPRINTBLUR_BUILD_PYTHON=OFF 
 cmake --build "$build" -j"$(nproc)"
 ctest --test-dir "$build" --output-on-failure
 # Run from outside the tree so the tests exercise the installed package.
+if ((quick)); then
+  "$PYTHON" -m pytest -q -p no:cacheprovider -m "not slow" "$PWD/tests/python" --rootdir "$PWD"
+  exit 0
+fi
 "$PYTHON" -m pytest -q -p no:cacheprovider "$PWD/tests/python" --rootdir "$PWD"
+echo "test.sh: the core under ASan + UBSan"
+bash scripts/sanitize.sh
+echo "test.sh: a short fuzzing pass over every reader family"
+bash fuzz/run.sh --short
