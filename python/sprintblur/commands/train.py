@@ -37,18 +37,61 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "tie) or the last one (last.pt) (default: %(default)s)")
     p.add_argument("--stop-after-minutes", type=float, default=0.0,
                    help="stop cleanly after the epoch that passes this many minutes (0 = never)")
+    p.add_argument("--classes", default="paper5", metavar="NAMES",
+                   help="'paper5' (the paper's five classes), 'all' (every class folder of --data) or a "
+                        "comma-separated list (default: %(default)s)")
+    p.add_argument("--views", choices=("full", "single"), default="full",
+                   help="full surfaces (the paper) or LiDAR-like single views (the lidar40 instrument)")
+    p.add_argument("--centers", default="512,128", metavar="C1,C2",
+                   help="FPS centres of the two set-abstraction levels (default: %(default)s)")
+    p.add_argument("--val-fraction", type=float, default=0.0,
+                   help="> 0: carve a stratified validation split from the training shapes and select on it "
+                        "(0: score and select on the test split, as the paper's port does)")
+    p.add_argument("--val-seed", type=int, default=0, help="seed of the validation split (default: %(default)s)")
+    p.add_argument("--schedule", choices=("step", "cosine"), default="step",
+                   help="learning-rate schedule (default: %(default)s)")
+    p.add_argument("--max-steps-per-epoch", type=int, default=0,
+                   help="steps per epoch, 0 = one pass over the training shapes (default: %(default)s)")
+    p.add_argument("--balance", type=float, default=0.0,
+                   help="class sampling weight count**-BALANCE, 0..1 (default: %(default)s: every shape once)")
+
+
+def _classes(text: str):
+    from ..recognition.data import CLASSES
+
+    if text == "paper5":
+        return CLASSES
+    if text == "all":
+        return None
+    names = tuple(n.strip() for n in text.split(",") if n.strip())
+    if not names or len(set(names)) != len(names):
+        raise ValueError(f"--classes: expected 'paper5', 'all' or distinct comma-separated names, got {text!r}")
+    return names
+
+
+def _centers(text: str) -> tuple:
+    try:
+        c = tuple(int(v) for v in text.split(","))
+    except ValueError:
+        raise ValueError(f"--centers: expected two integers 'C1,C2', got {text!r}") from None
+    if len(c) != 2:
+        raise ValueError(f"--centers: expected two integers 'C1,C2', got {text!r}")
+    return c
 
 
 def run(args) -> int:
     from ..recognition.train import TrainConfig, train
 
-    cfg = TrainConfig(data=args.data, out=args.out, epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
+    cfg = TrainConfig(classes=_classes(args.classes), views=args.views, centers=_centers(args.centers),
+                      val_fraction=args.val_fraction, val_seed=args.val_seed, schedule=args.schedule,
+                      balance=args.balance, max_steps_per_epoch=args.max_steps_per_epoch,
+                      data=args.data, out=args.out, epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
                       weight_decay=args.weight_decay, lr_step=args.lr_step, lr_gamma=args.lr_gamma,
                       num_points=args.num_points, seed=args.seed, threads=args.threads,
                       stop_after_minutes=args.stop_after_minutes, precision=args.precision)
     result = train(cfg, log=lambda s: print(s, flush=True))
     best = result["best"]
-    print(f"done: {result['epochs_done']} epochs, best test accuracy {best['overall']:.4f} at epoch {best['epoch']}")
+    print(f"done: {result['epochs_done']} epochs, best selection accuracy {best['overall']:.4f} at epoch {best['epoch']}")
     if args.export_to:
         from pathlib import Path
 

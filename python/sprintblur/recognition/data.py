@@ -148,6 +148,17 @@ class ShapeSet:
         return {c: int((self.labels == i).sum()) for i, c in enumerate(self.classes)}
 
 
+def list_classes(root=None) -> tuple:
+    """The class names of a data folder: every sub-folder that holds a train/ and a test/ folder,
+    sorted by name (the five-class folder gives CLASSES, the same order)."""
+    base = data_root(root)
+    names = tuple(sorted(d.name for d in base.iterdir()
+                         if d.is_dir() and all((d / s).is_dir() for s in SPLITS)))
+    if not names:
+        raise ValueError(f"{str(base)!r} holds no class folders with train/ and test/ inside")
+    return names
+
+
 def list_files(root, split: str, classes=CLASSES) -> list[tuple[Path, int]]:
     if split not in SPLITS:
         raise ValueError(f"split must be one of {SPLITS}, got {split!r}")

@@ -58,10 +58,16 @@ class SetAbstraction(nn.Module):
 
 
 class PointNet2SSG(nn.Module):
-    def __init__(self, num_classes: int = len(CLASSES), dropout: float = 0.4):
+    def __init__(self, num_classes: int = len(CLASSES), dropout: float = 0.4, centers: tuple = (512, 128)):
+        """centers: the FPS centres of the two set-abstraction levels (the paper: 512, 128; the
+        single-view model on 512-point inputs: 256, 64). The weights do not depend on them."""
         super().__init__()
-        self.sa1 = SetAbstraction(512, 0.2, 32, 0, [64, 64, 128])
-        self.sa2 = SetAbstraction(128, 0.4, 64, 128, [128, 128, 256])
+        centers = tuple(int(c) for c in centers)
+        if len(centers) != 2 or not 1 <= centers[1] <= centers[0]:
+            raise ValueError(f"centers must be two counts (c1 >= c2 >= 1), got {centers}")
+        self.centers = centers
+        self.sa1 = SetAbstraction(centers[0], 0.2, 32, 0, [64, 64, 128])
+        self.sa2 = SetAbstraction(centers[1], 0.4, 64, 128, [128, 128, 256])
         self.sa3 = PooledMLP([256 + 3, 256, 512, 1024])
         self.head = nn.Sequential(
             nn.Linear(1024, 512, bias=False), nn.BatchNorm1d(512), nn.ReLU(inplace=True), nn.Dropout(dropout),
@@ -74,8 +80,8 @@ class PointNet2SSG(nn.Module):
         (default index 0, which makes inference deterministic)."""
         if xyz.dim() != 3 or xyz.shape[-1] != 3:
             raise ValueError(f"xyz must have shape (batch, n, 3), got {tuple(xyz.shape)}")
-        if xyz.shape[1] < 512:
-            raise ValueError(f"each cloud needs at least 512 points, got {xyz.shape[1]}")
+        if xyz.shape[1] < self.centers[0]:
+            raise ValueError(f"each cloud needs at least {self.centers[0]} points, got {xyz.shape[1]}")
         xyz = xyz.float()
         l1_xyz, l1 = self.sa1(xyz, None, fps_start)
         l2_xyz, l2 = self.sa2(l1_xyz, l1)
