@@ -191,9 +191,7 @@ class LiveSession:
                 if opt.idle_stop is not None and self.last_packet is not None and now - self.last_packet > opt.idle_stop:
                     break
                 if self.queue:
-                    while self.queue:
-                        pk, wall = self.queue.popleft()
-                        job.add_packet(pk, self.stats.interval(pk.data_type), wall)
+                    self._drain(job)
                 else:
                     time.sleep(0.002)
                 if now >= next_status:
@@ -208,9 +206,7 @@ class LiveSession:
             self.stop.set()
             rx.join(timeout=2.0)
             sock.close()
-            while self.queue:
-                pk, wall = self.queue.popleft()
-                job.add_packet(pk, self.stats.interval(pk.data_type), wall)
+            self._drain(job)
             job.finish()
             recording = writer.close()
             if client is not None:
@@ -219,6 +215,13 @@ class LiveSession:
         cpu = time.process_time() - cpu0
         self._status(job, elapsed, final=True)
         return self._summary(job, recording, elapsed, cpu, client)
+
+    def _drain(self, job):
+        items = []
+        while self.queue:
+            items.append(self.queue.popleft())
+        if items:
+            job.add_packets([pk for pk, _ in items], self.stats.interval, [w for _, w in items])
 
     def _status(self, job, elapsed, final=False):
         stream = self.opt.status if self.opt.status is not None else sys.stderr

@@ -203,46 +203,94 @@ class StreamJob:
 
     # ------------------------------------------------------------------ input
     def add_packet(self, packet, interval_ns: int, wall: Optional[float] = None) -> None:
-        """A ``livox_sdk.DataPacket`` (IMU packets are ignored)."""
-        if packet.data_type == 6:
-            return
-        dec = packet.decode(interval_ns)
-        self.add_points(dec["points"], dec["time_ns"], packet.timestamp_ns, wall)
+        """One ``livox_sdk.DataPacket`` (IMU packets are ignored)."""
+        self.add_packets([packet], interval_ns, [wall])
+
+    def add_packets(self, packets, interval_ns: int, walls=None) -> None:
+        """Packets in arrival order; the same packets give the same frames however they are grouped."""
+        from ..io import livox_points as lp
+
+        packets = [p for p in packets]
+        walls = [None] * len(packets) if walls is None else list(walls)
+        i = 0
+        while i < len(packets):
+            dt = packets[i].data_type
+            j = i
+            while j < len(packets) and packets[j].data_type == dt:
+                j += 1
+            if dt != lp.IMU_DATA_TYPE:
+                rdt, n = lp.record_layout(dt)
+                recs = np.frombuffer(b"".join(p.raw[18:] for p in packets[i:j]), dtype=rdt).reshape(j - i, n)
+                dec = lp.decode_records(recs, dt)
+                ts = np.array([p.timestamp_ns for p in packets[i:j]], dtype=np.int64)
+                step = interval_ns(dt) if callable(interval_ns) else interval_ns
+                tns = lp.point_times_ns(ts, n, lp.RETURNS[dt], step)
+                self._add_block(dec["points"], tns, ts, n * lp.RETURNS[dt], walls[i:j])
+            i = j
 
     def add_points(self, points_sensor, time_ns, package_ns: int, wall: Optional[float] = None) -> None:
-        wall = self.clock() if wall is None else wall
-        package_ns = int(package_ns)
-        self._clock_offset = min(self._clock_offset, wall - package_ns * 1e-9)
-        if self._origin is None:
-            self._start_segment(package_ns)
-        elif package_ns < self._watermark - RESTART_BACK_NS or package_ns > self._watermark + RESTART_GAP_NS:
-            self._close_all()
-            self._start_segment(package_ns)
-        pts = np.asarray(points_sensor, dtype=np.float64)
-        tns = np.asarray(time_ns, dtype=np.int64)
-        valid = np.any(pts != 0.0, axis=1)
-        pts, tns = pts[valid], tns[valid]
-        k = self._base + (tns - self._origin) // self.frame_ns
-        if k.size and int(k.min()) <= self._closed_upto:
-            self.late += 1
-            keep = k > self._closed_upto
-            pts, tns, k = pts[keep], tns[keep], k[keep]
-        if pts.size:
-            track = self.cfg.mount.to_track(pts)
-            t = (tns - self._t0_ns) * 1e-9
-            if self.background is None:
-                self._bg_pts.append((track, pts))
-                self._bg_t.append(t)
-            for kk in np.unique(k):
-                sel = k == kk
-                slot = self._open.setdefault(int(kk), [[], [], []])
-                slot[0].append(track[sel])
-                slot[1].append(t[sel])
-                slot[2].append(pts[sel])
-        self._watermark = max(self._watermark, package_ns)
-        if self.background is None and self._watermark - self._t0_ns >= self.cfg.background_s * 1e9:
-            self._learn_background()
-        self._close_due()
+        """The points of one packet (sensor axes, ns)."""
+        pts = np.asarray(points_sensor, dtype=np.float64).reshape(-1, 3)
+        self._add_block(pts, np.asarray(time_ns, np.int64).reshape(-1), np.array([int(package_ns)], np.int64),
+                        len(pts), [wall])
+
+    def _closed_upto_at(self, watermark):
+        """Highest frame index closed once a packet stamped ``watermark`` arrived."""
+        return self._base + (watermark - self.late_ns - self._origin) // self.frame_ns - 1
+
+    def _add_block(self, pts, tns, ts, per_packet, walls):
+        """Packets of equal size: points (P * per_packet, 3), point ns, package ns (P,)."""
+        now = self.clock()
+        walls = [now if w is None else w for w in walls]
+        self._clock_offset = min(self._clock_offset, min(w - t * 1e-9 for w, t in zip(walls, ts.tolist())))
+        p = 0
+        while p < len(ts):
+            if self._origin is None:
+                self._start_segment(int(ts[p]))
+            # Watermark before each packet; a restart splits the block.
+            wm = np.maximum.accumulate(np.concatenate([[self._watermark], ts[p:]]))[:-1]
+            jump = (ts[p:] < wm - RESTART_BACK_NS) | (ts[p:] > wm + RESTART_GAP_NS)
+            q = p + (int(np.argmax(jump)) if jump.any() else len(ts) - p)
+            if q == p:                                  # this packet starts a new segment
+                self._close_all()
+                self._start_segment(int(ts[p]))
+                continue
+            wm = wm[:q - p]
+            if self.background is None:                 # stop at the packet that completes the model
+                need = self._t0_ns + int(self.cfg.background_s * 1e9)
+                after = np.maximum(wm, ts[p:q]) >= need
+                if after.any():
+                    q = p + int(np.argmax(after)) + 1
+                    wm = wm[:q - p]
+            a, b = p * per_packet, q * per_packet
+            k = self._base + (tns[a:b] - self._origin) // self.frame_ns
+            closed = np.maximum(self._closed_upto_at(wm), self._closed_upto)
+            late = k <= np.repeat(closed, per_packet)
+            self.late += int(late.reshape(q - p, per_packet).any(axis=1).sum())
+            sp, st, kk = pts[a:b][~late], tns[a:b][~late], k[~late]
+            valid = np.any(sp != 0.0, axis=1)
+            sp, st, kk = sp[valid], st[valid], kk[valid]
+            if sp.size:
+                track = self.cfg.mount.to_track(sp)
+                t = (st - self._t0_ns) * 1e-9
+                if self.background is None:
+                    self._bg_pts.append((track, sp))
+                    self._bg_t.append(t)
+                order = np.argsort(kk, kind="stable")
+                ks, first = np.unique(kk[order], return_index=True)
+                bounds = np.append(first, len(order))
+                for f, lo, hi in zip(ks.tolist(), bounds[:-1], bounds[1:]):
+                    sel = order[lo:hi]
+                    slot = self._open.setdefault(f, [[], [], []])
+                    slot[0].append(track[sel])
+                    slot[1].append(t[sel])
+                    slot[2].append(sp[sel])
+            self._watermark = max(self._watermark, int(ts[p:q].max()))
+            self._closed_upto = max(self._closed_upto, self._closed_upto_at(self._watermark))
+            if self.background is None and self._watermark - self._t0_ns >= self.cfg.background_s * 1e9:
+                self._learn_background()
+            self._close_due()
+            p = q
 
     def finish(self) -> list:
         """Close every open frame and emit what is held; returns all frames."""
@@ -270,10 +318,9 @@ class StreamJob:
 
     def _close_due(self):
         for k in sorted(self._open):
-            if self._frame_end_ns(k) + self.late_ns <= self._watermark:
-                self._close(k)
-            else:
+            if k > self._closed_upto:
                 break
+            self._close(k)
 
     def _close_all(self):
         for k in sorted(self._open):
@@ -442,14 +489,25 @@ def iter_lvx_packets(path):
             yield mm[off + 1:off + lp.package_size(dt)], ns, index.devices
 
 
-def run_lvx(path, config: Optional[StreamConfig] = None, on_frame=None, interval_ns: Optional[int] = None):
-    """The streaming job over a recorded LVX file, packets in file order (what ``live`` kept)."""
+def run_lvx(path, config: Optional[StreamConfig] = None, on_frame=None, interval_ns: Optional[int] = None,
+            batch: int = 125):
+    """The streaming job over a recorded LVX file, packets in file order (what ``live`` kept), fed
+    ``batch`` packets at a time (the grouping does not change the frames)."""
     from ..livox_sdk.protocol import interval_for, parse_data_packet
 
-    job = StreamJob(config, on_frame)
+    job = StreamJob(config, on_frame, clock=lambda: 0.0)
+    block, device_type = [], None
+
+    def step(dt):
+        return interval_ns or interval_for(dt, device_type)
+
     for raw, _ns, devices in iter_lvx_packets(path):
-        pk = parse_data_packet(raw)
-        step = interval_ns or interval_for(pk.data_type, devices[0]["type_code"] if devices else None)
-        job.add_packet(pk, step, wall=0.0)
+        device_type = devices[0]["type_code"] if devices else None
+        block.append(parse_data_packet(raw))
+        if len(block) >= batch:
+            job.add_packets(block, step, [0.0] * len(block))
+            block = []
+    if block:
+        job.add_packets(block, step, [0.0] * len(block))
     job.finish()
     return job

@@ -49,6 +49,7 @@ MAX_FRAME = 1400                        # the SDK's largest command frame fits o
 DATA_HEADER = struct.Struct("<BBBBIBB8s")   # 18 bytes
 assert HEADER.size == 9 and DATA_HEADER.size == 18
 
+_INT64_MAX = 2 ** 63 - 1
 _CRC16_SEED = 0x4C49
 _CRC32_SEED = 0x564F580A
 
@@ -221,7 +222,12 @@ def parse_data_packet(data: bytes) -> DataPacket:
     want = DATA_HEADER.size + n * rdt.itemsize
     if len(data) != want:
         raise ValueError(f"data type {dtype} packet must be {want} bytes, got {len(data)}")
-    ts = int(lp.decode_timestamps(np.array([tst]), np.frombuffer(tsraw, np.uint8))[0])
+    if tst in (0, 1, 4):           # a u64 of ns (checked here: the receiving path stays cheap)
+        (ts,) = struct.unpack("<Q", tsraw)
+        if ts > _INT64_MAX:
+            raise ValueError(f"package timestamp {ts} ns does not fit in int64 ns")
+    else:
+        ts = int(lp.decode_timestamps(np.array([tst]), np.frombuffer(tsraw, np.uint8))[0])
     return DataPacket(ver, slot, lid, status, tst, dtype, ts, data)
 
 

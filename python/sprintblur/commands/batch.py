@@ -1,0 +1,54 @@
+"""``sprintblur batch``: many recordings on Dask distributed, one ``correct`` folder each."""
+from __future__ import annotations
+
+import argparse
+
+from ..config import METHODS
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "batch", help="correct many recordings in parallel (Dask), one result folder each",
+        description="Runs 'sprintblur correct' on every input as one Dask task: on a LocalCluster of --workers "
+                    "processes, or on the cluster at --scheduler (started with 'dask scheduler' and "
+                    "'dask worker tcp://HOST:8786'; workers must see the same paths). Writes DIR/<name>/ as "
+                    "correct does, and DIR/summary.csv and DIR/summary.json (input, status, error, frames, "
+                    "runner points, top speed). A failing input is listed with its error while the rest "
+                    "completes; recordings already done are skipped on a rerun. Exit 1 if any failed.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="examples:\n"
+               "  sprintblur batch season/*.lvx -o results/ --workers 4\n"
+               "  sprintblur batch season/*.lvx -o /shared/results --scheduler tcp://head:8786")
+    p.add_argument("inputs", nargs="+", help="recordings (any format correct reads)")
+    p.add_argument("-o", "--output", required=True, help="output folder (one subfolder a recording)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler (default: a LocalCluster)")
+    p.add_argument("--workers", type=int, default=2, help="LocalCluster worker processes (default 2)")
+    p.add_argument("--method", choices=METHODS, default="proposed", help="what to apply (default proposed)")
+    p.add_argument("--format", choices=("pcd", "ply", "las", "laz", "csv", "npz"), default=None,
+                   help="frame files (default pcd)")
+    p.add_argument("--config", metavar="JSON", help="chain parameters, passed to correct")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        raise ValueError("sprintblur batch needs Dask distributed: pip install 'sprintblur[batch]'") from None
+    from ..batch import run_batch
+
+    if args.workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {args.workers}")
+    extra = ["--method", args.method]
+    if args.format:
+        extra += ["--format", args.format]
+    if args.config:
+        extra += ["--config", args.config]
+    rows = run_batch(args.inputs, args.output, scheduler=args.scheduler, workers=args.workers, extra_args=extra)
+    failed = [r for r in rows if r["status"] == "failed"]
+    for r in failed:
+        print(f"failed: {r['input']}: {r['error']}")
+    done = sum(r["status"] == "done" for r in rows)
+    skipped = sum(r["status"] == "skipped" for r in rows)
+    print(f"{done} done, {skipped} skipped, {len(failed)} failed; summary in {args.output}/summary.csv")
+    return 1 if failed else 0
