@@ -120,7 +120,10 @@ def run(args) -> int:
 
 
 def _from_file(args, cfg) -> int:
-    from ..io.writers import write_frames
+    """The streaming job over a recording, written as ``live`` writes it (DIR/frames/), at once."""
+    from ..io.atomic import output_folder
+    from ..io.writers import FORMATS, write_recording, write_table
+    from ..live.receiver import FRAMES_DIR
     from ..live.stream import run_lvx
     from ._common import check_input_file
 
@@ -128,10 +131,12 @@ def _from_file(args, cfg) -> int:
     job = run_lvx(path, cfg, interval_ns=args.point_interval_ns)
     if not job.frames:
         raise ValueError(f"{path}: no runner frames found")
-    from ..io.atomic import check_output_folder
-
-    check_output_folder(args.output, False, [path])
-    write_frames(os.path.join(args.output, "frames"), [{"points": f.points, "index": f.index} for f in job.frames],
-                 format=args.format, parameters=job.parameters(), protect=[path])
+    with output_folder(args.output, False, [path], kind="live") as tmp:
+        os.makedirs(os.path.join(tmp, FRAMES_DIR))
+        for f in job.frames:
+            write_recording(os.path.join(tmp, FRAMES_DIR, f"frame_{f.index:05d}{FORMATS[args.format]}"),
+                            {"points": f.points}, format=args.format)
+        write_table(os.path.join(tmp, FRAMES_DIR, "frames"), job.parameters(),
+                    extra={"method": cfg.method, "format": args.format, "source": path})
     print(f"{len(job.frames)} frames from {path} to {args.output}")
     return 0

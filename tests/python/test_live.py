@@ -1,0 +1,187 @@
+"""Live input on loopback: real UDP sockets, the sensor's command channel with `replay
+--as-sensor`, loss / reordering / duplicates / a restart injected, the recording kept as it
+arrives, and the streaming job giving the same frames from the kept file. Every wait is bounded."""
+import json
+import os
+import socket
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from sprintblur.io.lvx import read_lvx
+from sprintblur.live import LiveOptions, LiveSession, LvxStreamWriter, StreamConfig, iter_lvx_packets, run_lvx
+from sprintblur.live.stream import StreamJob
+from sprintblur.livox_sdk import protocol as P
+from sprintblur.livox_sdk.sensor import SensorClient, SensorEmulator
+
+
+@pytest.fixture(scope="module")
+def packets():
+    from sprintblur.sim import default_recording
+
+    rec = default_recording()
+    return rec.lvx_path, [(raw, ns) for raw, ns, _ in iter_lvx_packets(rec.lvx_path)]
+
+
+def free_port():
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    p = s.getsockname()[1]
+    s.close()
+    return p
+
+
+def start_session(tmp_path, name="live", **kw):
+    port = free_port()
+    opt = LiveOptions(str(tmp_path / name), listen=("127.0.0.1", port), frame_format="npz",
+                      status=open(os.devnull, "w"), **{"duration": 30.0, "idle_stop": 0.7, **kw})
+    sess = LiveSession(opt, StreamConfig())
+    out = {}
+    th = threading.Thread(target=lambda: out.setdefault("summary", sess.run()), daemon=True)
+    th.start()
+    time.sleep(0.3)
+    return sess, th, out, port
+
+
+def send(port, items, gap=0.0001):
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    for i, raw in enumerate(items):
+        s.sendto(raw, ("127.0.0.1", port))
+        if gap and i % 10 == 0:
+            time.sleep(gap * 10)
+    s.close()
+
+
+def test_lvx_written_as_it_arrives_reads_back(tmp_path, packets):
+    path, pk = packets
+    w = LvxStreamWriter(tmp_path / "r.lvx")
+    for raw, ns in pk[:600]:
+        w.add(raw, ns)
+    part = tmp_path / "r.lvx.part"
+    assert part.exists() and not (tmp_path / "r.lvx").exists() and w.frames >= 3   # frames on disk already
+    w.close()
+    got, src = read_lvx(str(tmp_path / "r.lvx")), read_lvx(path)
+    n = 600 * 96
+    assert np.array_equal(got.points, src.points[:n]) and np.array_equal(got.point_time_ns, src.point_time_ns[:n])
+    assert got.frame_duration_ms == 50 and got.n_frames == 5
+
+
+def test_loss_reordering_duplicates_and_garbage_counted(tmp_path, packets):
+    _, pk = packets
+    raws = [raw for raw, _ in pk[:1500]]
+    dropped = set(range(100, 1400, 97))                      # 14 lost inside the stream
+    order = [i for i in range(1500) if i not in dropped]
+    for a in range(200, 1300, 150):                          # 8 swaps: each one packet older than the newest
+        j, k = order.index(a), order.index(a + 1)
+        order[j], order[k] = order[k], order[j]
+    items = [raws[i] for i in order]
+    items[50:50] = [raws[10], b"\x00" * 7, b"junk" * 100]    # one duplicate, two garbage datagrams
+    sess, th, out, port = start_session(tmp_path)
+    send(port, items)
+    th.join(timeout=30)
+    assert not th.is_alive()
+    s = out["summary"]
+    assert s["lost_packets"] == len(dropped) == 14
+    assert s["reordered_packets"] == 8 and s["duplicate_packets"] == 1 and s["bad_packets"] == 2
+    assert s["packets"] == 1500 - 14
+    on_disk = json.loads((tmp_path / "live" / "summary.json").read_text())
+    assert on_disk["lost_packets"] == 14 and on_disk["points"] == (1500 - 14) * 96
+    kept = read_lvx(str(tmp_path / "live" / "recording.lvx"))
+    assert len(kept.package_timestamp_ns) == 1500 - 14
+
+
+def test_sensor_that_stops_and_restarts(tmp_path, packets):
+    _, pk = packets
+    raws = [raw for raw, _ in pk[:4000]]
+    sess, th, out, port = start_session(tmp_path)
+    send(port, raws[2500:4000])                              # 0.6 s of stream from t = 1.0 s
+    time.sleep(0.3)
+    send(port, raws[:300])                                   # the sensor's clock starts again at 0
+    th.join(timeout=30)
+    assert not th.is_alive()
+    s = out["summary"]
+    assert s["restarts"] == 1 and s["lost_packets"] == 0 and s["packets"] == 1800
+    assert s["frames_closed"] >= 12 + 2 and s["late_packets"] == 0
+
+
+def test_stream_grouping_does_not_change_frames(packets):
+    path, _ = packets
+    a = run_lvx(path, batch=1).frames
+    b = run_lvx(path, batch=313).frames
+    assert len(a) == len(b) > 90
+    assert all(x.index == y.index and np.array_equal(x.points, y.points) for x, y in zip(a, b))
+
+
+def test_handshake_heartbeat_sampling_with_emulated_sensor():
+    emu = SensorEmulator(("127.0.0.1", 0), ("127.0.0.1", free_port())).start()
+    data = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    data.bind(("127.0.0.1", 0))
+    data.settimeout(5)
+    try:
+        c = SensorClient("127.0.0.1", data.getsockname()[1], sensor_port=emu.address[1], host_ip="127.0.0.1",
+                         timeout=0.5)
+        c.connect()
+        assert emu.host == ("127.0.0.1", data.getsockname()[1], c.cmd_port)
+        c.sampling(True)
+        assert emu.sampling.is_set()
+        t = threading.Thread(target=emu.stream, args=([(b"x" * 10, i * 400_032) for i in range(20)], 1.0, 2.0))
+        t.start()
+        assert data.recv(100) == b"x" * 10
+        t.join(timeout=5)
+        time.sleep(1.3)
+        assert c.heartbeat_acks >= 1 and emu.counts["heartbeats"] >= 1
+        c.sampling(False)
+        assert not emu.sampling.is_set()
+        c.close()
+        assert emu.counts["handshakes"] == 1 and emu.counts["bad_frames"] == 0
+    finally:
+        emu.close()
+        data.close()
+
+
+def test_unanswered_handshake_is_a_clear_error():
+    port = free_port()
+    with pytest.raises(ConnectionError, match="no answer"):
+        SensorClient("127.0.0.1", 1, sensor_port=port, host_ip="127.0.0.1", timeout=0.2, retries=2).connect()
+
+
+@pytest.mark.slow
+def test_live_with_replay_as_sensor_then_streaming_equals_kept_file(tmp_path, packets):
+    path, _ = packets
+    disc, cmd = free_port(), free_port()
+    replay = subprocess.Popen([sys.executable, "-m", "sprintblur", "replay", path, "--to", f"127.0.0.1:{disc}",
+                               "--as-sensor", "--sensor-address", f"127.0.0.1:{cmd}", "--rate", "2",
+                               "--limit-packets", "7500", "--wait", "20"],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        out = tmp_path / "live"
+        rc = subprocess.run([sys.executable, "-m", "sprintblur", "live", "--sensor", "127.0.0.1", "--sensor-port",
+                             str(cmd), "--discovery-port", str(disc), "-o", str(out), "--duration", "40",
+                             "--idle-stop", "1.5", "--format", "npz"], capture_output=True, text=True, timeout=90)
+        assert rc.returncode == 0, rc.stderr
+        o, e = replay.communicate(timeout=30)
+    finally:
+        replay.kill()
+    assert "1 handshake" in o, o + e
+    s = json.loads((out / "summary.json").read_text())
+    assert s["sensor"]["discovered"]["broadcast_code"] == "0TFDH5SIM000001"
+    assert s["sensor"]["heartbeat_acks"] >= 1
+    assert s["packets"] == 7500 and s["lost_packets"] == 0 and s["frames"] > 40
+    # The same job over the recording live kept: the same frames, to 1e-9.
+    again = tmp_path / "again"
+    rc = subprocess.run([sys.executable, "-m", "sprintblur", "live", "--from-file", str(out / "recording.lvx"),
+                         "-o", str(again), "--format", "npz"], capture_output=True, text=True, timeout=120)
+    assert rc.returncode == 0, rc.stderr
+    live = sorted(os.listdir(out / "frames"))
+    offline = sorted(f for f in os.listdir(again / "frames") if f.startswith("frame_"))
+    live = [f for f in live if f.startswith("frame_")]
+    assert live == offline and len(live) == s["frames"]
+    for name in live:
+        a, b = np.load(out / "frames" / name), np.load(again / "frames" / name)
+        pa = np.stack([a["x"], a["y"], a["z"]], 1) if "x" in a else a["points"]
+        pb = np.stack([b["x"], b["y"], b["z"]], 1) if "x" in b else b["points"]
+        assert pa.shape == pb.shape and np.abs(pa - pb).max(initial=0) <= 1e-9
