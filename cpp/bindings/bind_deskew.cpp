@@ -22,7 +22,8 @@ namespace {
 py::list residual_velocities_py(const py::object& frames_obj, const py::object& t_ref_obj,
                                 const py::object& body_obj, const py::object& radius_obj,
                                 const py::object& iterations_obj, const py::object& neighbours_obj,
-                                const py::object& threads_obj) {
+                                const py::object& threads_obj, const py::object& times_obj,
+                                const py::object& cell_obj) {
   if (!py::isinstance<py::sequence>(frames_obj) || py::isinstance<py::str>(frames_obj))
     throw py::value_error("frames must be a sequence of (N, 3) arrays, got " + bindings::short_repr(frames_obj));
   const py::sequence seq = py::reinterpret_borrow<py::sequence>(frames_obj);
@@ -42,8 +43,25 @@ py::list residual_velocities_py(const py::object& frames_obj, const py::object& 
   params.radius = real_arg(radius_obj, "radius");
   params.iterations = static_cast<int>(int_arg(iterations_obj, "iterations", 1, 100));
   params.neighbours = static_cast<int>(int_arg(neighbours_obj, "neighbours", 1, 10));
+  params.cell = real_arg(cell_obj, "cell");
   const int threads = threads_arg(threads_obj);
   validate_flow_params(params);
+  using Times = py::array_t<double, py::array::c_style | py::array::forcecast>;
+  std::vector<Times> times;
+  std::vector<const double*> time_ptr;
+  if (!times_obj.is_none()) {
+    if (!py::isinstance<py::sequence>(times_obj) || py::isinstance<py::str>(times_obj))
+      throw py::value_error("times must be None or a sequence of per-point time arrays");
+    const py::sequence ts = py::reinterpret_borrow<py::sequence>(times_obj);
+    if (ts.size() != nf) throw py::value_error("times must hold one array per frame (" + std::to_string(nf) + ")");
+    for (std::size_t f = 0; f < nf; ++f) {
+      Times t = Times::ensure(ts[f]);
+      if (!t || t.ndim() != 1 || static_cast<std::size_t>(t.shape(0)) != views[f].size)
+        throw py::value_error("times of frame " + std::to_string(f) + " must be one value per point");
+      times.push_back(t);
+    }
+    for (auto& t : times) time_ptr.push_back(t.data());
+  }
   std::vector<py::array_t<double>> outs;
   std::vector<double*> out_ptr;
   for (std::size_t f = 0; f < nf; ++f)
@@ -51,7 +69,7 @@ py::list residual_velocities_py(const py::object& frames_obj, const py::object& 
   for (auto& o : outs) out_ptr.push_back(o.mutable_data());
   {
     py::gil_scoped_release release;
-    residual_velocities(views, t_ref.data(), body.data(), params, out_ptr, threads);
+    residual_velocities(views, t_ref.data(), body.data(), params, out_ptr, threads, time_ptr);
   }
   py::list result;
   for (auto& o : outs) result.append(o);
@@ -63,5 +81,7 @@ py::list residual_velocities_py(const py::object& frames_obj, const py::object& 
 void bind_deskew(py::module_& m) {
   m.def("residual_velocities", &residual_velocities_py, py::arg("frames"), py::arg("t_ref"), py::arg("body"),
         py::arg("radius"), py::arg("iterations") = 1, py::arg("neighbours") = 1, py::arg("threads") = 0,
-        "Per-point residual velocity (m/s) of whole-body-compensated frames, from the neighbouring frames");
+        py::arg("times") = py::none(), py::arg("cell") = 0.0,
+        "Per-point residual velocity (m/s) of whole-body-compensated frames, from the neighbouring frames;\n"
+        "times: per-point times (time-aware matching) or None; cell: 0 (a match per point) or the cell edge (m)");
 }

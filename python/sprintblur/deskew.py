@@ -11,7 +11,10 @@ in two steps:
    fitted over frames k - W .. k + W, so a point at time t_i moves by C_k(t_ref) - C_k(t_i).
 2. *Limbs*: what still moves relative to the body (legs, arms) is matched in the neighbouring
    compensated frames by a local mean-shift in the C++ core (``_core.residual_velocities``),
-   and each point moves by u_i (t_ref - t_i) with its residual velocity u_i.
+   and each point moves by u_i (t_ref - t_i) with its residual velocity u_i. The match is
+   time-aware (a neighbourhood's mean stands at the mean time of its points) and made once per
+   cell of ``flow_cell`` metres, each point taking the count-weighted velocity of the 3 x 3 x 3
+   cells around its own (``flow_cell=0``: one match per point, no pooling).
 
 Only step 1 runs with ``limbs=False``. Both steps are exact for a rigid body on a sprint-model
 track, and for any track that a degree-``degree`` polynomial follows within the window.
@@ -56,9 +59,22 @@ class BodyTrack:
         return out
 
 
+class _Times:
+    """The frames' point times concatenated once, for per-frame means of a function of time."""
+
+    def __init__(self, times):
+        self.all = np.concatenate([np.asarray(t, dtype=np.float64) for t in times]) if len(times) else np.zeros(0)
+        self.count = np.array([len(t) for t in times])
+        self.start = np.concatenate([[0], np.cumsum(self.count)[:-1]]).astype(np.int64)
+
+    def mean_of(self, values):
+        return np.add.reduceat(values, self.start) / self.count
+
+
 def _frame_mean(fn, times):
     """Per frame, the mean of fn over that frame's point times: what its centroid follows."""
-    return np.array([fn(t).mean() for t in times])
+    tt = times if isinstance(times, _Times) else _Times(times)
+    return tt.mean_of(fn(tt.all))
 
 
 def _fit_sprint_x(stamp, x, times):
@@ -66,6 +82,7 @@ def _fit_sprint_x(stamp, x, times):
     span = float(stamp.max() - stamp.min())
     if stamp.size < 5 or span <= 0:
         return None
+    times = _Times(times)
     tail = max(3, stamp.size // 4)
     slope = np.polyfit(stamp[-tail:], x[-tail:], 1)[0]
     top = max(abs(slope), 0.1)
@@ -128,7 +145,7 @@ def fit_body_track(centroids, times, form: str = "sprint", window: int = 3, degr
         d = min(degree, idx.size - 1)
         # Times scaled to about +-1 keep the least-squares system well conditioned.
         scale[k] = max(float(np.abs(s[idx] - stamp[k]).max()), 1e-9)
-        a = np.array([[np.mean(((times[j] - stamp[k]) / scale[k]) ** e) for e in range(d + 1)] for j in idx])
+        a = np.array([np.mean(((times[j] - stamp[k]) / scale[k])[:, None] ** np.arange(d + 1), axis=0) for j in idx])
         sol, *_ = np.linalg.lstsq(a, resid[idx], rcond=None)
         coef[k, : d + 1] = sol
     return BodyTrack(stamp, scale, coef, sprint)
@@ -156,7 +173,7 @@ class DeskewResult:
 
 def deskew_frames(frames: Sequence, times: Sequence, t_ref, *, form: str = "sprint", window: int = 3,
                   degree: int = 2, limbs: bool = True, flow_radius: float = 0.15, flow_iterations: int = 1,
-                  flow_neighbours: int = 1, threads: int = 0) -> DeskewResult:
+                  flow_neighbours: int = 1, flow_cell: float = 0.075, threads: int = 0) -> DeskewResult:
     """Move every point of every frame to its frame's reference time (see the module's doc).
 
     frames: (N_i, 3) arrays; times: (N_i,) per-point seconds, any order; t_ref: (F,) strictly
@@ -183,7 +200,7 @@ def deskew_frames(frames: Sequence, times: Sequence, t_ref, *, form: str = "spri
            for k, (p, t) in enumerate(zip(pts, tim))]
     if limbs:
         residual = _core.residual_velocities(out, t_ref, body, flow_radius, flow_iterations, flow_neighbours,
-                                             threads)
+                                             threads, times=tim, cell=flow_cell)
         out = [q + u * (t_ref[k] - t)[:, None] for k, (q, u, t) in enumerate(zip(out, residual, tim))]
     else:
         residual = [np.zeros_like(q) for q in out]

@@ -148,9 +148,10 @@ def test_limbs_move_relative_to_the_body():
         return float(np.mean(errs[1:-1]))
 
     whole = foot_error(run(frames, deskew_limbs=False))
-    limbs = foot_error(run(frames, deskew_limbs=True))
     assert whole > 0.05
-    assert limbs < 0.5 * whole, (whole, limbs)
+    for cell in (0.0, 0.075):  # one match per point, or per cell
+        limbs = foot_error(run(frames, deskew_limbs=True, deskew_flow_cell=cell))
+        assert limbs < 0.5 * whole, (cell, whole, limbs)
 
 
 def test_frames_without_times_are_refused():
@@ -280,6 +281,9 @@ def test_body_track_and_core_argument_checks():
         ChainConfig(deskew_flow_radius=0.0)
     with pytest.raises(ValueError, match="deskew_limbs"):
         ChainConfig(deskew_limbs=1)
+    for bad in (-0.1, 1e-9, float("nan"), True):
+        with pytest.raises(ValueError, match="deskew_flow_cell"):
+            ChainConfig(deskew_flow_cell=bad)
     pts = [np.zeros((3, 3)), np.ones((2, 3))]
     with pytest.raises(ValueError, match="radius"):
         _core.residual_velocities(pts, [0.0, 0.05], np.zeros((2, 3)), 0.0)
@@ -289,6 +293,12 @@ def test_body_track_and_core_argument_checks():
         _core.residual_velocities(pts, [0.0, 0.05], np.zeros((3, 3)), 0.1)
     with pytest.raises(ValueError, match="1e7"):
         _core.residual_velocities([np.full((2, 3), 3e7), pts[1]], [0.0, 0.05], np.zeros((2, 3)), 0.1)
+    with pytest.raises(ValueError, match="cell"):
+        _core.residual_velocities(pts, [0.0, 0.05], np.zeros((2, 3)), 0.1, cell=-1.0)
+    with pytest.raises(ValueError, match="times"):
+        _core.residual_velocities(pts, [0.0, 0.05], np.zeros((2, 3)), 0.1, times=[np.zeros(3)])
+    with pytest.raises(ValueError, match="times of frame 1"):
+        _core.residual_velocities(pts, [0.0, 0.05], np.zeros((2, 3)), 0.1, times=[np.zeros(3), np.zeros(5)])
 
 
 @pytest.mark.slow
