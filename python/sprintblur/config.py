@@ -39,6 +39,7 @@ class ChainConfig:
     deskew_limbs: bool = True             # then the limbs' residual motion from the neighbouring frames
     deskew_flow_radius: float = 0.15      # neighbourhood matched in the neighbouring frames (m)
     deskew_flow_iterations: int = 1       # mean-shift steps of that match (more did not help)
+    deskew_flow_cell: float = 0.075       # match once per cell of this edge (m), pooled over 3x3x3; 0: per point
     deskew_r_floor: float = 0.08          # "deskew+proposed": r_t floor, 4 x the sensor's 2 cm range precision
     extra: dict = field(default_factory=dict, compare=False)
 
@@ -75,6 +76,9 @@ class ChainConfig:
             raise ValueError(f"deskew_limbs must be true or false, got {self.deskew_limbs!r}")
         if self.deskew_degree > 4 or self.deskew_flow_iterations > 100:
             raise ValueError("deskew_degree must be 1..4 and deskew_flow_iterations 1..100")
+        if not (isinstance(self.deskew_flow_cell, (int, float)) and not isinstance(self.deskew_flow_cell, bool)
+                and (self.deskew_flow_cell == 0 or 1e-6 <= self.deskew_flow_cell <= 1e7)):
+            raise ValueError(f"deskew_flow_cell must be 0 (per point) or 1e-6..1e7 m, got {self.deskew_flow_cell!r}")
         if self.deskew_flow_radius > 1e7:
             raise ValueError(f"deskew_flow_radius must be <= 1e7 m, got {self.deskew_flow_radius!r}")
         if isinstance(self.threads, bool) or not isinstance(self.threads, int) or self.threads < 0:

@@ -177,6 +177,7 @@ def process_frames(frames: Sequence, t_ref, method: str = "proposed",
         desk = deskew_frames(cleaned, [t[m] for t, m in zip(times, masks)], t_ref, form=config.deskew_track,
                              window=config.deskew_window, degree=config.deskew_degree, limbs=config.deskew_limbs,
                              flow_radius=config.deskew_flow_radius, flow_iterations=config.deskew_flow_iterations,
+                             flow_cell=config.deskew_flow_cell,
                              threads=config.threads)
         out = desk.frames
         timings["deskew"] = time.perf_counter() - t0
