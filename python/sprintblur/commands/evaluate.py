@@ -1,4 +1,5 @@
-"""`sprintblur evaluate`: recognition as in the paper (Tables I-III), or ModelNet accuracy."""
+"""`sprintblur evaluate`: recognition as in the paper (Tables I-III), ModelNet accuracy, or every
+measure of the recognition instruments (--measures)."""
 from __future__ import annotations
 
 import argparse
@@ -9,8 +10,16 @@ EPILOG = """examples:
   sprintblur evaluate --methods none,proposed --repeats 3 --out results/
   sprintblur evaluate --frames my_frames.npz --up z    # any frames: keys '<method>/<frame number>'
   sprintblur evaluate --modelnet ../shared/data/modelnet40_5class   # accuracy of the weights
+  sprintblur evaluate --instrument lidar40             # Tables I-III by the forty-class instrument
+  sprintblur evaluate --instrument lidar40 --modelnet ../shared/data/modelnet40
+  sprintblur evaluate --measures results/recognition --data ../shared/data/modelnet40
+      # 40-class accuracy (full surfaces, single views), person vs rest, yaw stability, the blur
+      # curve (blur_curve.png), synthetic shapes, Tables I-III by both instruments (measures.json)
 
-Frames are sampled (or padded) to 1,024 points, centred and scaled into the unit sphere and
+Instruments: 'paper5' (default; the paper's five classes, 1,024 points) and 'lidar40' (forty
+ModelNet40 classes trained on LiDAR-like single views, 256 points).
+
+Frames are sampled (or padded) to the instrument's input size, centred and scaled into the unit sphere and
 classified; a method's accuracy is the share of frames classified 'person', mean and standard
 deviation over --repeats sampling seeds. Tables are printed and, with --out, published
 together as the folder <out> (recognition_table{1,2,3}.csv, recognition_tables.md).
@@ -36,9 +45,17 @@ def _load_npz_frames(path: str) -> dict:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--weights", default=None, help="weights file (default: the shipped 5-class weights)")
-    p.add_argument("--methods", default="none,sor,previous,proposed",
+    from ..config import METHODS
+
+    p.add_argument("--instrument", choices=("paper5", "lidar40"), default="paper5",
+                   help="which shipped weights classify (default: %(default)s, the paper's protocol)")
+    p.add_argument("--weights", default=None, help="weights file (default: the instrument's shipped weights)")
+    p.add_argument("--methods", default=",".join(METHODS),
                    help="comma-separated pipeline methods for the default recording (default: %(default)s)")
+    p.add_argument("--measures", default=None, metavar="DIR",
+                   help="instead: every measure of both instruments into DIR (needs the forty-class data: "
+                        "--data or $SPRINTBLUR_MODELNET; several minutes)")
+    p.add_argument("--data", default=None, help="forty-class ModelNet root for --measures")
     p.add_argument("--frames", default=None, help=".npz of frames with keys '<method>/<frame number>' "
                    "instead of the default recording")
     p.add_argument("--up", default="z", help="vertical axis of --frames: x, y, z, -x, -y or -z (default: z)")
@@ -66,6 +83,8 @@ def _check(args) -> None:
         check_input_file(args.frames, ".npz file")
     if args.out:
         check_output_folder(args.out, args.overwrite, [p for p in (args.weights, args.frames) if p])
+    if args.measures:
+        check_output_folder(args.measures, args.overwrite, [])
 
 
 def run(args) -> int:
@@ -73,7 +92,18 @@ def run(args) -> int:
     from ..recognition import tables
 
     _check(args)
-    model, classes = ev.load_model(args.weights)
+    if args.measures:
+        from ..io.atomic import output_folder
+        from ..recognition.measures import run_all
+        from ..recognition.data import data_root
+
+        root = data_root(args.data)   # refused before anything runs
+        with output_folder(args.measures, args.overwrite, [], kind="recognition measures") as tmp:
+            run_all(tmp, root, seed=args.seed, log=lambda s: print(s, flush=True))
+        print(f"wrote {args.measures}")
+        return 0
+    model, classes = ev.load_model(args.weights if args.weights is not None else
+                                   (ev.WEIGHTS_LIDAR40 if args.instrument == "lidar40" else ev.WEIGHTS))
     if args.modelnet is not None:
         rep = ev.evaluate_modelnet(model, classes, data=args.modelnet or None)
         print(f"ModelNet test: {rep['n']} shapes, overall {100 * rep['overall']:.2f} %, "

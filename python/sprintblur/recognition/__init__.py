@@ -1,4 +1,6 @@
-"""Recognition as in the paper (section IV): PointNet++ SSG on five ModelNet40 classes.
+"""Recognition: the paper's PointNet++ SSG on five ModelNet40 classes (section IV), and the
+"lidar40" instrument beside it (all forty classes, trained on LiDAR-like single views).
+`classify(frames, instrument="lidar40" | "paper5")` is the one public call for both.
 
 Needs PyTorch (`pip install sprintblur[recognition]`). Names are imported on first use, so
 `sprintblur.recognition.data` works without torch.
@@ -7,6 +9,8 @@ Needs PyTorch (`pip install sprintblur[recognition]`). Names are imported on fir
 - `model`: `PointNet2SSG`; `grouping`: torch front ends of the C++ FPS and ball query.
 - `train`: the paper's training schedule, resumable; `evaluate`: `evaluate_methods`,
   `evaluate_recording`, `load_model`; `tables`: Tables I-III as text, Markdown and CSV.
+- `views`: hidden-point removal and LiDAR-like single views; `instruments`: `classify`, both;
+  `measures`: the instruments' measures (`sprintblur evaluate --measures`).
 """
 from __future__ import annotations
 
@@ -19,6 +23,8 @@ _EXPORTS = {
     "load_model": "evaluate", "evaluate_methods": "evaluate", "evaluate_recording": "evaluate",
     "prepare_frame": "evaluate", "WEIGHTS": "evaluate",
     "write_tables": "tables", "to_markdown": "tables",
+    "classify": "instruments", "load_instrument": "instruments", "INSTRUMENTS": "instruments",
+    "single_view": "views", "hidden_point_removal": "views", "list_classes": "data",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -181,12 +181,23 @@ def list_files(root, split: str, classes=CLASSES) -> list[tuple[Path, int]]:
     return out
 
 
-def load_split(root=None, split: str = "train", classes=CLASSES, num_points: int = 1024) -> ShapeSet:
-    """All shapes of one split, in class order then file-name order."""
+def load_split(root=None, split: str = "train", classes=CLASSES, num_points: int = 1024,
+               per_class: int = 0) -> ShapeSet:
+    """All shapes of one split (or the first `per_class` of each class), in class order then
+    file-name order. classes=None: every class folder of the root (`list_classes`)."""
     if num_points < 1:
         raise ValueError(f"num_points must be >= 1, got {num_points}")
-    classes = tuple(classes)
+    if per_class < 0:
+        raise ValueError(f"per_class must be >= 0 (0 = all), got {per_class}")
+    classes = tuple(classes) if classes is not None else list_classes(root)
     entries = list_files(root, split, classes)
+    if per_class:
+        kept, seen = [], {}
+        for path, lab in entries:
+            seen[lab] = seen.get(lab, 0) + 1
+            if seen[lab] <= per_class:
+                kept.append((path, lab))
+        entries = kept
     points = np.stack([load_points(p, num_points) for p, _ in entries])
     labels = np.array([lab for _, lab in entries], dtype=np.int64)
     return ShapeSet(points, labels, [str(p) for p, _ in entries], classes)

@@ -25,6 +25,7 @@ from .data import normalize_unit_sphere
 from .model import CLASSES, PointNet2SSG
 
 WEIGHTS = Path(__file__).parent / "weights" / "pointnet2_ssg_5class.pt"
+WEIGHTS_LIDAR40 = Path(__file__).parent / "weights" / "pointnet2_ssg_lidar40.pt"
 _UP = {"x": (0, 1), "-x": (0, -1), "y": (1, 1), "-y": (1, -1), "z": (2, 1), "-z": (2, -1)}
 
 
@@ -38,10 +39,27 @@ def load_model(path: str | Path | None = None) -> tuple[PointNet2SSG, tuple]:
     ck = safe_load(path, "weights")
     state = state_dict_of(ck, path, "weights file")
     classes = classes_of(ck, path, CLASSES)
-    model = PointNet2SSG(num_classes=len(classes))
+    model = PointNet2SSG(num_classes=len(classes), centers=_centers_of(ck, path))
     load_into(model, state, path)
     model.eval()
+    model.input_points = input_points_of(ck, path)
     return model, classes
+
+
+def _centers_of(ck: dict, path) -> tuple:
+    c = ck.get("centers", (512, 128))
+    if not isinstance(c, (list, tuple)) or len(c) != 2 or not all(isinstance(v, int) and v >= 1 for v in c) \
+            or c[1] > c[0]:
+        raise ValueError(f"{path}: 'centers' must be two counts c1 >= c2 >= 1, got {c!r}"[:300])
+    return tuple(c)
+
+
+def input_points_of(ck: dict, path) -> int:
+    """Points per cloud the weights were trained on (1,024 where the file does not say)."""
+    n = ck.get("num_points", 1024)
+    if not isinstance(n, int) or n < 1:
+        raise ValueError(f"{path}: 'num_points' must be a positive count, got {n!r}"[:300])
+    return n
 
 
 def up_rotation(up: str = "z") -> np.ndarray:
@@ -133,7 +151,7 @@ class RecognitionResult:
 
 def evaluate_methods(frames_by_method: Mapping[str, Sequence], model: PointNet2SSG | None = None,
                      classes: Sequence[str] | None = None, repeats: int = 5, seed: int = 0,
-                     num_points: int = 1024, up: str = "z", rotation: np.ndarray | None = None,
+                     num_points: int | None = None, up: str = "z", rotation: np.ndarray | None = None,
                      seconds_per_frame: Mapping[str, float] | None = None,
                      metrics: Mapping[str, Mapping[str, float]] | None = None,
                      target: str = "person", batch_size: int = 32) -> RecognitionResult:
@@ -150,6 +168,8 @@ def evaluate_methods(frames_by_method: Mapping[str, Sequence], model: PointNet2S
         raise ValueError(f"repeats must be >= 1, got {repeats}")
     if model is None:
         model, classes = load_model()
+    if num_points is None:
+        num_points = int(getattr(model, "input_points", 1024))
     classes = tuple(classes if classes is not None else CLASSES)
     if target not in classes:
         raise ValueError(f"target class {target!r} is not one of {classes}")
@@ -200,12 +220,35 @@ def evaluate_methods(frames_by_method: Mapping[str, Sequence], model: PointNet2S
 
 # Stages of the pipeline that each method needs (the pipeline runs SOR and the estimate for
 # every method, so that parameters can be compared; a method's own cost is what it uses).
-_STAGES = {"none": (), "sor": ("sor",), "previous": ("sor", "estimate", "correct"),
-           "proposed": ("sor", "estimate", "correct")}
+def _method_stages() -> dict:
+    from .. import config, pipeline
+
+    return {m: tuple(s for s in pipeline.METHOD_STAGES[m] if s != "split") for m in config.METHODS}
+
+
+_STAGES = _method_stages()
 _METRIC_COLUMNS = ("mean_error", "chamfer_visible", "depth_error")
 
 
-def recording_frames(recording=None, methods: Sequence[str] = ("none", "sor", "previous", "proposed"),
+def _default_methods() -> tuple:
+    from .. import config
+
+    return tuple(config.METHODS)
+
+
+def recording_inputs(rec) -> list:
+    """The runner's points of every frame of a simulated recording as `Frame` objects with their
+    per-point times (track axes), so that the deskew methods get the times they need."""
+    from ..frames import Frame
+
+    out = []
+    for k in range(rec.n_frames):
+        p, t = rec.frame_points(k)
+        out.append(Frame(k, float(rec.t_ref[k]) - 0.025, float(rec.t_ref[k]) + 0.025, p, t, np.arange(len(p))))
+    return out
+
+
+def recording_frames(recording=None, methods: Sequence[str] | None = None,
                      config=None, with_metrics: bool = True) -> tuple[dict, dict, dict]:
     """Run a simulated recording (default: `sprintblur.sim.default_recording()`) through the
     pipeline once per method. Returns (frames_by_method, seconds_per_frame, metrics) where the
@@ -215,7 +258,8 @@ def recording_frames(recording=None, methods: Sequence[str] = ("none", "sor", "p
     from ..pipeline import process_frames
 
     rec = recording if recording is not None else sim.default_recording()
-    inputs = [rec.frame_points(k)[0] for k in range(rec.n_frames)]
+    methods = _default_methods() if methods is None else tuple(methods)
+    inputs = recording_inputs(rec)
     frames, seconds, metrics = {}, {}, {}
     for method in methods:
         if method not in _STAGES:
@@ -238,14 +282,18 @@ def recording_frames(recording=None, methods: Sequence[str] = ("none", "sor", "p
     return frames, seconds, metrics
 
 
-def evaluate_recording(recording=None, methods: Sequence[str] = ("none", "sor", "previous", "proposed"),
+def evaluate_recording(recording=None, methods: Sequence[str] | None = None,
                        model=None, classes=None, repeats: int = 5, seed: int = 0, config=None,
-                       with_metrics: bool = True) -> RecognitionResult:
+                       with_metrics: bool = True, num_points: int | None = None) -> RecognitionResult:
     """Tables I-III on a recording (default: the built-in default recording): the pipeline per
-    method, then `evaluate_methods` with the time per frame and the geometric metrics."""
+    method (default: every method of config.METHODS), then `evaluate_methods` with the time per
+    frame and the geometric metrics. num_points: default the model's input size (1,024)."""
     frames, seconds, metrics = recording_frames(recording, methods, config, with_metrics)
+    if num_points is None:
+        num_points = getattr(model, "input_points", 1024) if model is not None else 1024
     return evaluate_methods(frames, model=model, classes=classes, repeats=repeats, seed=seed, up="z",
-                            seconds_per_frame=seconds, metrics=metrics if with_metrics else None)
+                            seconds_per_frame=seconds, metrics=metrics if with_metrics else None,
+                            num_points=num_points)
 
 
 def evaluate_modelnet(model=None, classes=None, data=None, split: str = "test") -> dict:
@@ -253,7 +301,10 @@ def evaluate_modelnet(model=None, classes=None, data=None, split: str = "test") 
     from .data import load_split
     from .train import evaluate_shapes
 
+    from .train import fixed_full
+
     if model is None:
         model, classes = load_model()
     shapes = load_split(data, split, tuple(classes if classes is not None else CLASSES))
-    return evaluate_shapes(model, shapes)
+    # Full surfaces drawn down (fixed seed) to the points the weights were trained on.
+    return evaluate_shapes(model, fixed_full(shapes, int(getattr(model, "input_points", 1024))))

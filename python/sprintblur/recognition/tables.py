@@ -16,7 +16,8 @@ PAPER = {
     "proposed": {"all": 69.6, "first": 61.2, "second": 80.6, "points_first": 1782.4, "points_second": 590.6,
                  "seconds_per_frame": 3.73},
 }
-LABELS = {"none": "Original", "sor": "SOR only", "previous": "Previous [12]", "proposed": "Proposed"}
+LABELS = {"none": "Original", "sor": "SOR only", "previous": "Previous [12]", "proposed": "Proposed",
+          "deskew": "Deskew", "deskew+proposed": "Deskew + proposed"}
 TITLES = {"all": "Table I: recognition as person, all frames",
           "first": "Table II: first half of the run",
           "second": "Table III: second half of the run"}

@@ -29,7 +29,7 @@ import torch.nn.functional as F
 from .checkpoint import atomic_save, classes_of, load_into, plain, safe_load, state_dict_of
 from .data import CLASSES, ShapeSet, augment, list_classes, load_split
 from .model import PointNet2SSG
-from .single_view import full_batch, single_view, view_batch
+from .views import full_batch, single_view, view_batch
 
 
 @dataclass
@@ -56,6 +56,7 @@ class TrainConfig:
     val_seed: int = 0
     schedule: str = "step"            # "step": x lr_gamma every lr_step epochs; "cosine": to lr/100 over `epochs`
     balance: float = 0.0              # class sampling weight count**-balance (0: every shape once per epoch)
+    per_class: int = 0                # > 0: only the first shapes of each class (short runs, tests)
 
     def validate(self):
         for name in ("epochs", "batch_size", "lr_step", "num_points"):
@@ -84,6 +85,8 @@ class TrainConfig:
             raise ValueError(f"centers must be two counts c1 >= c2 >= 1, got {self.centers}")
         if self.num_points < c[0]:
             raise ValueError(f"num_points must be >= {c[0]} (the first layer samples {c[0]}), got {self.num_points}")
+        if self.per_class < 0:
+            raise ValueError(f"per_class must be >= 0, got {self.per_class}")
         if self.source_points < 4:
             raise ValueError(f"source_points must be >= 4, got {self.source_points}")
 
@@ -170,7 +173,7 @@ def train(config: TrainConfig, log=print) -> dict:
     config.classes = classes
     single = config.views == "single"
     read_points = config.source_points if single else config.num_points
-    train_set = load_split(config.data, "train", classes, read_points)
+    train_set = load_split(config.data, "train", classes, read_points, config.per_class)
     val_sets = {}
     if config.val_fraction > 0:
         train_set, val_set = split_validation(train_set, config.val_fraction, config.val_seed)
@@ -179,7 +182,7 @@ def train(config: TrainConfig, log=print) -> dict:
         select_key = "val_single" if single else "val_full"
         log(f"train {len(train_set.labels)} shapes, validation {len(val_set.labels)} shapes {val_set.counts()}")
     else:
-        test_set = load_split(config.data, "test", classes, config.num_points)
+        test_set = load_split(config.data, "test", classes, config.num_points, config.per_class)
         val_sets = {"test": test_set}
         select_key = "test"
         log(f"train {len(train_set.labels)} shapes {train_set.counts()}, test {len(test_set.labels)} shapes")
