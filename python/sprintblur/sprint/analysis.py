@@ -124,7 +124,7 @@ def analyze_sprint(source, times=None, *, body_mass=None, stature=None, splits=D
     else:
         unresolved.append("fv: needs the body mass (--body-mass)")
 
-    contacts = find_contacts(p, t, ref.frame_t, ref.frame_y)
+    contacts = find_contacts(p, t, ref.frame_t, ref.frame_y, distance=fit.position)
     contacts = [c for c in contacts if c["touchdown"] >= fit.t0 - 0.3]
     rows = step_table(contacts)
     t_mid = 0.5 * (max(fit.t0, t_rec0) + float(t.max()))

@@ -1,14 +1,26 @@
 """Foot contacts found in the points: a foot on the ground stays where it landed, so the low
-points (feet and lower shanks) of a contact pile up at one x over the contact's duration,
+points (foot and lower shank) of a contact pile up at one x over the contact's duration,
 while a swinging foot sweeps past at up to twice the body's speed.
 
-Low points (z below ``LOW_Z``) with enough others at the same x (within ``STILL_DX``) a few
-milliseconds to a quarter second apart are "still"; their density along x peaks at every
-contact. Each peak's still points, split at time gaps, give the contact: touchdown and
-toe-off (first and last point time), position (the lowest points' median x, y), and the foot
-(left when y is left of the torso's lateral position at that time). Contact and flight times
-are given only where the contact has enough points in its first and last ``EDGE_S`` to pin
-its ends; elsewhere they are marked unresolved.
+The low points (z below ``LOW_Z``) are split by side (left or right of the torso's lateral
+position at each point's own time): the feet alternate, so two contacts of one foot are two
+steps apart (over a metre even out of the blocks) and the two feet, close together after the
+start, never merge. On each side, points with enough others at the same x (within
+``STILL_DX``) a few milliseconds to a quarter second apart are "still"; their density along x
+peaks at every contact. A contact's stance band is the x range of its points in the middle
+of its still interval (``CORE_Q``). Touchdown: moving back in time from there, the last point
+of that leg outside the band (the foot still on its way in, from behind, or the shank
+reaching forward before the foot lands), halfway to the next point inside it; toe-off the
+same forward in time. The times are the points' own (a point every few microseconds), not
+frames. Position: the median x of the band's points (a fixed part of the foot and shank,
+so step lengths carry no bias) and their median y.
+
+Candidates whose still points span less than ``MIN_SPAN_S`` (a swing foot slowing, a few
+stray points) are kept only where the alternation of the feet says a contact is missing.
+Contacts still missing (hidden feet, too few points) are placed between their neighbours
+from the step period and the body's distance covered (``detected`` False, no contact time).
+Contact and flight times are given only where both ends are pinned by points within
+``EDGE_S``; elsewhere they are marked unresolved.
 """
 from __future__ import annotations
 
@@ -19,13 +31,19 @@ LOW_Z = 0.30          # m above the track
 STILL_DX = 0.10       # m
 STILL_DT = (0.008, 0.25)
 MIN_STILL = 2         # still neighbours for a point to count
-PEAK_HALF = 0.20      # m: a contact's points lie within this of its peak
-MIN_PEAK_SEP = 0.40   # m between contacts (the first steps out of the blocks are ~0.5 m)
+PEAK_HALF = 0.20      # m: a contact's still points lie within this of its peak
+MIN_PEAK_SEP = 0.70   # m between two contacts of one foot (two steps; ~1.1 m out of the blocks)
 MIN_POINTS = 4
-SOLE_Z = 0.08         # m: points this low are on a foot that touches the track
 GAP_S = 0.06          # a time gap that splits a peak's points into separate visits
-EDGE_S = 0.03         # resolution needed at both ends for contact and flight times
-MAX_CONTACT_S = 0.35
+CORE_Q = (0.25, 0.60)  # quantiles of the still points' times: the middle of the stance
+BAND_Q = 0.10         # the stance band: these quantiles of the core points' x
+BAND_NEAR = 0.35      # m: core points within this of the peak
+AHEAD_M = 0.05        # m beyond the band's front: the leg reaching forward, not on the ground
+REACH_M = 1.0         # m: points of the leg within this of the contact are looked at
+LOOK_S = 0.25         # s before / after the core searched for the ends
+SAME_LEG_Y = 0.08     # m: a point outside the band is the same leg's within this lateral offset
+EDGE_S = 0.03         # both ends pinned within this for contact and flight times
+MIN_SPAN_S = 0.06     # still points spanning less than this: a weak candidate
 MIN_PERIOD_S = 0.15   # no two touchdowns closer (5 steps/s is about the fastest)
 
 
@@ -45,113 +63,177 @@ def _still_mask(x, t):
     return cnt >= MIN_STILL
 
 
-def _peaks(x, bin_m=0.02):
+def _peaks(x, bin_m=0.02, sep=MIN_PEAK_SEP):
     lo, hi = float(x.min()) - 0.5, float(x.max()) + 0.5
     edges = np.arange(lo, hi + bin_m, bin_m)
     h, _ = np.histogram(x, edges)
     w = int(round(PEAK_HALF / bin_m))
     dens = np.convolve(h, np.ones(2 * w + 1), mode="same")
     centres = 0.5 * (edges[:-1] + edges[1:])
-    # Greedy: strongest first, none within MIN_PEAK_SEP of a stronger one.
+    # Greedy: strongest first, none within ``sep`` of a stronger one.
     order = np.argsort(-dens, kind="stable")
     taken = []
     for i in order:
         if dens[i] < MIN_POINTS:
             break
         c = centres[i]
-        if all(abs(c - d) >= MIN_PEAK_SEP for d in taken):
+        if all(abs(c - d) >= sep for d in taken):
             taken.append(c)
     return np.sort(np.array(taken))
 
 
-def find_contacts(points, times, lateral_t=None, lateral_y=None) -> list:
+def _ends(ts, xs, same_leg, t_from, t_to, band, forward):
+    """The end of a stance: over the points in [t_from, t_to] (time order, away from the
+    core when ``forward`` is False it runs backwards), the last point inside ``band`` before
+    the first of the same leg outside it; the end is halfway between the two. Returns (time,
+    pinned) or (None, False) when no point leaves the band."""
+    lo, hi = band
+    w = np.flatnonzero((ts >= t_from) & (ts <= t_to))
+    w = w[np.argsort(ts[w])]
+    if not forward:
+        w = w[::-1]
+    inside = (xs[w] >= lo) & (xs[w] <= hi)
+    out = ~inside & same_leg[w]
+    if not out.any():
+        return None, False
+    j = int(np.flatnonzero(out)[0])
+    ins = np.flatnonzero(inside[:j])
+    t_in = float(ts[w[ins[-1]]]) if len(ins) else (t_to if not forward else t_from)
+    t_out = float(ts[w[j]])
+    return 0.5 * (t_in + t_out), abs(t_out - t_in) < 2 * EDGE_S
+
+
+def _contact(c, xs, ys, ts, still, foot, t_first, t_last):
+    idx = np.flatnonzero(still & (np.abs(xs - c) < PEAK_HALF))
+    if len(idx) < MIN_POINTS:
+        return None
+    idx = idx[np.argsort(ts[idx])]
+    cut = np.flatnonzero(np.diff(ts[idx]) > GAP_S)
+    g = max(np.split(idx, cut + 1), key=len)
+    if len(g) < MIN_POINTS:
+        return None
+    ca, cb = (float(v) for v in np.quantile(ts[g], CORE_Q))
+    core = (np.abs(xs - c) < BAND_NEAR) & (ts >= ca) & (ts <= cb)
+    if core.sum() < 2:
+        core = np.zeros(len(xs), bool)
+        core[g] = True
+    lo, hi = (float(v) for v in np.quantile(xs[core], [BAND_Q, 1.0 - BAND_Q]))
+    y = float(np.median(ys[core]))
+    near = np.abs(xs - c) < REACH_M
+    same_leg = near & (np.abs(ys - y) < SAME_LEG_Y)
+    band = (lo, hi + AHEAD_M)
+    td, td_pinned = _ends(ts, xs, same_leg, ca - LOOK_S, ca, band, forward=False)
+    to, to_pinned = _ends(ts, xs, same_leg, cb, cb + LOOK_S, band, forward=True)
+    g_t0, g_t1 = float(ts[g].min()), float(ts[g].max())
+    if td is None:        # on the ground from the recording's start, or no approach seen
+        td, td_pinned = g_t0, False
+    if to is None:
+        to, to_pinned = g_t1, False
+    if g_t0 - t_first < EDGE_S:
+        td_pinned = False
+    if t_last - g_t1 < EDGE_S:
+        to_pinned = False
+    return {"touchdown": td, "toe_off": max(to, td), "x": float(np.median(xs[core])), "y": y, "foot": foot,
+            "n_points": int(len(g)), "span": g_t1 - g_t0, "resolved": bool(td_pinned and to_pinned),
+            "detected": True}
+
+
+def find_contacts(points, times, lateral_t=None, lateral_y=None, distance=None) -> list:
     """Foot contacts, in time order: dicts with touchdown, toe_off, x, y, foot, n_points,
-    resolved (both ends pinned by points)."""
+    resolved (both ends pinned by points), detected (False: placed between its neighbours).
+    ``lateral_t``, ``lateral_y``: the torso's lateral position over time (the side of each
+    point); ``distance(t)``: the body's distance covered (places missing contacts)."""
     p = np.asarray(points, float)
     t = np.asarray(times, float)
+    if p.ndim != 2 or p.shape[1] != 3 or len(t) != len(p):
+        raise ValueError(f"points must have shape (N, 3) with N times, got {p.shape} and {len(t)} times")
     low = p[:, 2] < LOW_Z
     pl, tl = p[low], t[low]
     if len(pl) < MIN_POINTS:
         return []
-    still = _still_mask(pl[:, 0], tl)
-    ps, ts = pl[still], tl[still]
-    if len(ps) < MIN_POINTS:
-        return []
-    out = []
-    for c in _peaks(ps[:, 0]):
-        m = np.abs(ps[:, 0] - c) < PEAK_HALF
-        idx = np.flatnonzero(m)
-        idx = idx[np.argsort(ts[idx])]
-        if len(idx) < MIN_POINTS:
+    if lateral_t is not None and len(lateral_t):
+        yc = np.interp(tl, np.asarray(lateral_t, float), np.asarray(lateral_y, float))
+    else:
+        yc = np.full(len(tl), float(np.median(pl[:, 1])))
+    t_first, t_last = float(t.min()), float(t.max())
+    cands = []
+    for sign, foot in ((1.0, "left"), (-1.0, "right")):
+        m = np.sign(pl[:, 1] - yc) == sign
+        xs, ys, ts = pl[m, 0], pl[m, 1] - yc[m], tl[m]
+        if len(xs) < MIN_POINTS:
             continue
-        cut = np.flatnonzero(np.diff(ts[idx]) > GAP_S)
-        groups = np.split(idx, cut + 1)
-        g = max(groups, key=len)
-        if len(g) < MIN_POINTS:
+        still = _still_mask(xs, ts)
+        if still.sum() < MIN_POINTS:
             continue
-        # The ends: the first and last sole-level point (a foot above the track before
-        # touchdown or after toe-off can hover near the same x).
-        sole_t = ts[g][ps[g, 2] < SOLE_Z]
-        if len(sole_t) < 2:
-            continue
-        td, to = float(sole_t.min()), float(sole_t.max())
-        if to - td > MAX_CONTACT_S:
-            continue
-        # Position: the points nearest the ground (the sole), else all of the contact's.
-        z = ps[g, 2]
-        sole = g[z <= np.percentile(z, 40)] if len(g) >= 6 else g
-        x, y = float(np.median(ps[sole, 0])), float(np.median(ps[g, 1]))
-        foot = None
-        if lateral_t is not None and len(lateral_t):
-            yc = float(np.interp(0.5 * (td + to), lateral_t, lateral_y))
-            foot = "left" if y > yc else "right"
-        # The contact's ends are pinned when points fall within EDGE_S of each end.
-        tt = np.sort(ts[g])
-        resolved = bool(len(tt) >= 6 and (tt[1] - tt[0]) < EDGE_S and (tt[-1] - tt[-2]) < EDGE_S)
-        out.append({"touchdown": td, "toe_off": to, "x": x, "y": y, "foot": foot, "n_points": int(len(g)),
-                    "resolved": resolved})
-    out.sort(key=lambda c: c["touchdown"])
-    return _fill_gaps(_one_foot_at_a_time(out))
+        for c in _peaks(xs[still]):
+            r = _contact(c, xs, ys, ts, still, foot, t_first, t_last)
+            if r is not None:
+                cands.append(r)
+    return _fill_gaps(_sequence(cands), distance)
 
 
-def _one_foot_at_a_time(contacts: list) -> list:
-    """Of two contacts closer in time than a step can be, keep the one with more points."""
+def _sequence(cands: list) -> list:
+    """Strong candidates in time order, one foot at a time; where two contacts of one foot
+    follow each other, the other foot's best weak candidate between them."""
+    strong = sorted((c for c in cands if c["span"] >= MIN_SPAN_S), key=lambda c: c["touchdown"])
+    weak = [c for c in cands if c["span"] < MIN_SPAN_S]
     kept = []
-    for c in contacts:
+    for c in strong:
         if kept and c["touchdown"] - kept[-1]["touchdown"] < MIN_PERIOD_S:
             if c["n_points"] > kept[-1]["n_points"]:
                 kept[-1] = c
             continue
         kept.append(c)
-    return kept
+    out = []
+    for i, c in enumerate(kept):
+        if out and out[-1]["foot"] == c["foot"]:
+            a = out[-1]
+            between = [w for w in weak if w["foot"] != c["foot"] and
+                       a["touchdown"] + MIN_PERIOD_S <= w["touchdown"] <= c["touchdown"] - MIN_PERIOD_S and
+                       a["x"] < w["x"] < c["x"]]
+            if between:
+                out.append(max(between, key=lambda w: w["n_points"]))
+        out.append(c)
+    return out
 
 
-def _fill_gaps(contacts: list) -> list:
-    """Where the time between two contacts is about twice the neighbouring step periods, a
-    contact was not seen (occluded foot, too few points): put one in the middle, marked
-    ``detected`` False, with no contact time."""
-    for c in contacts:
-        c.setdefault("detected", True)
-    if len(contacts) < 4:
+def _fill_gaps(contacts: list, distance=None) -> list:
+    """Where the time between two contacts is about twice the neighbouring step periods (or
+    one foot follows itself), a contact was not seen (occluded foot, too few points): put one
+    in, marked ``detected`` False, with no contact time, at the step period of its neighbours
+    and where the body's distance covered puts it between them."""
+    if len(contacts) < 2:
         return contacts
-    out = [contacts[0]]
     td = np.array([c["touchdown"] for c in contacts])
     periods = np.diff(td)
+    out = [contacts[0]]
     for i in range(1, len(contacts)):
-        near = np.concatenate([periods[max(0, i - 3):i - 1], periods[i:i + 2]])
+        a, b = contacts[i - 1], contacts[i]
         gap = periods[i - 1]
-        if len(near) and gap > 1.6 * np.median(near):
-            n_missing = int(round(gap / np.median(near))) - 1
-            a, b = contacts[i - 1], contacts[i]
-            for j in range(1, n_missing + 1):
-                u = j / (n_missing + 1)
-                foot = None
-                if a["foot"] is not None:
-                    foot = a["foot"] if j % 2 == 0 else ("left" if a["foot"] == "right" else "right")
-                tdi = a["touchdown"] + u * gap
-                out.append({"touchdown": tdi, "toe_off": tdi, "x": a["x"] + u * (b["x"] - a["x"]),
-                            "y": float("nan"), "foot": foot, "n_points": 0, "resolved": False, "detected": False})
-        out.append(contacts[i])
+        near = np.concatenate([periods[max(0, i - 3):i - 1], periods[i:i + 2]])
+        near = near[near < 1.6 * np.median(near)] if len(near) else near
+        n_missing = int(round(gap / np.median(near))) - 1 if len(near) else 0
+        same_foot = a["foot"] is not None and a["foot"] == b["foot"]
+        if same_foot and n_missing % 2 == 0:      # one foot twice: an odd number is missing
+            n_missing += 1 if n_missing == 0 or gap / np.median(near) > n_missing + 1 else -1
+        elif not same_foot and n_missing % 2 == 1 and a["foot"] is not None:
+            n_missing = n_missing - 1 if gap / np.median(near) < n_missing + 1 else n_missing + 1
+        n_missing = max(n_missing, 0)
+        for j in range(1, n_missing + 1):
+            u = j / (n_missing + 1)
+            tdi = a["touchdown"] + u * gap
+            if distance is not None:
+                da, db, di = (float(distance(v)) for v in (a["touchdown"], b["touchdown"], tdi))
+                u_x = (di - da) / (db - da) if db > da else u
+            else:
+                u_x = u
+            foot = None
+            if a["foot"] is not None:
+                foot = a["foot"] if j % 2 == 0 else ("left" if a["foot"] == "right" else "right")
+            out.append({"touchdown": tdi, "toe_off": tdi, "x": a["x"] + u_x * (b["x"] - a["x"]),
+                        "y": float("nan"), "foot": foot, "n_points": 0, "span": 0.0, "resolved": False,
+                        "detected": False})
+        out.append(b)
     return out
 
 
