@@ -26,8 +26,15 @@ class SimConfig:
     sensor: SensorParams = field(default_factory=SensorParams)
     scan: ScanPattern = field(default_factory=ScanPattern)
     scene: SceneParams = field(default_factory=SceneParams)
+    # None: the runner sprints. A sprint time (s): the runner stands frozen in that instant's
+    # pose and place for the whole recording, so what the methods leave is the sensor's noise.
+    pose_time: float | None = None
 
     def __post_init__(self):
+        if self.pose_time is not None and (isinstance(self.pose_time, bool)
+                                           or not isinstance(self.pose_time, (int, float))
+                                           or not (0.0 <= self.pose_time <= 60.0)):
+            raise ValueError(f"pose_time must be None or a sprint time within 0..60 s, got {self.pose_time!r}")
         if not isinstance(self.n_frames, int) or not (1 <= self.n_frames <= 2400):
             raise ValueError(f"n_frames must be an integer in 1..2400, got {self.n_frames!r}")
         if not isinstance(self.seed, int) or self.seed < 0:
@@ -43,9 +50,15 @@ class SimConfig:
     def duration(self) -> float:
         return self.n_frames * FRAME_DURATION_S
 
+    @property
+    def frozen(self) -> bool:
+        return self.pose_time is not None
+
     def to_dict(self) -> dict:
         d = asdict(self)
         d["scene"] = self.scene.to_dict()
+        if self.pose_time is None:
+            del d["pose_time"]  # so a moving runner's key (and cache) is what it always was
         return d
 
     @classmethod

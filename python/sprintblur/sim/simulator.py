@@ -41,7 +41,10 @@ class World:
                                   sorted(SEGMENT_INDEX, key=SEGMENT_INDEX.get)])
 
     def sprint_time(self, t_rec):
-        """Sprint time (kinematics clock) of a recording time."""
+        """Sprint time (kinematics clock) of a recording time; with ``pose_time`` set, that
+        one instant whatever the recording time (a runner frozen in place)."""
+        if self.config.pose_time is not None:
+            return np.full(np.shape(t_rec), float(self.config.pose_time), dtype=np.float64)
         return self.config.t_start + np.asarray(t_rec)
 
     def cast(self, origins, dir_sets, t_sprint):
@@ -196,7 +199,7 @@ def simulate_arrays(config: SimConfig):
         "local": local_b, "mixed": mixed_b, "truth": truth, "frame": frame_of_beam,
         "n_packages": n_packages, "t_ref": t_ref, "surfaces": surfaces, "surface_visible": visible,
         "surface_segment": seg_s.astype(np.int8), "pelvis": pos_ref[:, 0], "head_top": head_top,
-        "velocity": w.kin.velocity(w.sprint_time(t_ref)),
+        "velocity": np.zeros(cfg.n_frames) if cfg.frozen else w.kin.velocity(w.sprint_time(t_ref)),
         **sprint_truth(cfg, w.kin),
     }
 
@@ -212,6 +215,11 @@ def sprint_truth(cfg: SimConfig, kin: SprintKinematics | None = None) -> dict:
         kin = SprintKinematics(build_body(cfg.height), cfg.sprint)
     n = int(round(cfg.duration / REFERENCE_STEP_S)) + 1
     t_rec = np.arange(n) * REFERENCE_STEP_S
+    if cfg.frozen:
+        # Standing still: one place, no speed, no foot contact begins or ends.
+        t_sp = np.full(n, float(cfg.pose_time))
+        return {"reference_t": t_rec, "reference_position": kin.reference_position(t_sp),
+                "reference_velocity": np.zeros(n), "contacts": np.zeros((0, 7)), "onset": np.float64(0.0 - cfg.t_start)}
     t_sp = t_rec + cfg.t_start
     c = kin.contacts(cfg.t_start + cfg.duration, max(cfg.t_start - 1.0, 0.0))
     keep = c["toe_off"] >= cfg.t_start
