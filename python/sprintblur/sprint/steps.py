@@ -129,8 +129,8 @@ def _contact(c, xs, ys, ts, still, foot, t_first, t_last):
         td, td_pinned = g_t0, False
     if to is None:
         to, to_pinned = g_t1, False
-    if g_t0 - t_first < EDGE_S:
-        td_pinned = False
+    if g_t0 - t_first < EDGE_S:     # on the ground when the recording starts (the blocks)
+        td, td_pinned = g_t0, False
     if t_last - g_t1 < EDGE_S:
         to_pinned = False
     return {"touchdown": td, "toe_off": max(to, td), "x": float(np.median(xs[core])), "y": y, "foot": foot,
@@ -179,13 +179,14 @@ def _sequence(cands: list) -> list:
     weak = [c for c in cands if c["span"] < MIN_SPAN_S]
     kept = []
     for c in strong:
-        if kept and c["touchdown"] - kept[-1]["touchdown"] < MIN_PERIOD_S:
+        # One foot cannot land twice within a step period (the other foot can).
+        if kept and c["foot"] == kept[-1]["foot"] and c["touchdown"] - kept[-1]["touchdown"] < MIN_PERIOD_S:
             if c["n_points"] > kept[-1]["n_points"]:
                 kept[-1] = c
             continue
         kept.append(c)
     out = []
-    for i, c in enumerate(kept):
+    for c in kept:
         if out and out[-1]["foot"] == c["foot"]:
             a = out[-1]
             between = [w for w in weak if w["foot"] != c["foot"] and
@@ -194,6 +195,17 @@ def _sequence(cands: list) -> list:
             if between:
                 out.append(max(between, key=lambda w: w["n_points"]))
         out.append(c)
+    # A contact cut short by the recording's end (or start): a weak candidate of the other foot
+    # about one step period beyond the last (first) strong one.
+    if len(out) >= 3:
+        period = float(np.median(np.diff([c["touchdown"] for c in out])))
+        for end, sign in ((out[-1], 1.0), (out[0], -1.0)):
+            near = [w for w in weak if w["foot"] != end["foot"] and
+                    0.6 * period <= sign * (w["touchdown"] - end["touchdown"]) <= 1.5 * period and
+                    sign * (w["x"] - end["x"]) > 0]
+            if near:
+                w = max(near, key=lambda w: w["n_points"])
+                out = out + [w] if sign > 0 else [w] + out
     return out
 
 
