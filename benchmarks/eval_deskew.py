@@ -11,7 +11,6 @@ Also the cost per frame of each method, side by side.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import time
 
@@ -20,7 +19,6 @@ import numpy as np
 from sprintblur.config import ChainConfig
 from sprintblur.pipeline import METHOD_STAGES
 from sprintblur.sim import default_recording, simulate
-from sprintblur.sim import simulator as sim_core
 from sprintblur.sim.evaluate import evaluate, frames_of
 
 METHODS = ("none", "sor", "previous", "proposed", "deskew", "deskew+proposed")
@@ -33,17 +31,6 @@ VARIATIONS = [
     ("sensor 1.5 m up", {"sensor__z": 1.5}),
     ("seed 1", {"seed": 1}),
 ]
-
-
-@contextlib.contextmanager
-def frozen_runner(sprint_time: float):
-    """Every beam sees the body in the pose of one sprint time: no motion, only noise."""
-    original = sim_core.World.sprint_time
-    sim_core.World.sprint_time = lambda self, t: np.full(np.shape(t), sprint_time, dtype=np.float64)
-    try:
-        yield
-    finally:
-        sim_core.World.sprint_time = original
 
 
 def method_cost(seconds_per_frame: dict, method: str) -> float:
@@ -78,8 +65,7 @@ def main():
         print(f"# {name}: {time.perf_counter() - t0:.1f} s", flush=True)
     # The floor: frozen at the distances of the default run's halves (about 14 m and 35 m away).
     for name, t_sprint in (("floor, frozen near (first half)", 1.5), ("floor, frozen far (second half)", 4.2)):
-        with frozen_runner(t_sprint):
-            rec = simulate(n_frames=20, cache=False)
+        rec = simulate(n_frames=20, pose_time=t_sprint, cache=True)
         results[name] = score(rec, ("sor", "deskew", "deskew+proposed"))
         print(f"# {name} done", flush=True)
 

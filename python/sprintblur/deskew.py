@@ -32,6 +32,7 @@ from ._validation import TIME_LIMIT
 from .motion import sprint_distance
 
 TRACK_FORMS = ("sprint", "local")
+MIN_SPRINT_SPEED = 0.5   # m/s: a slower mean advance along x is not fitted with the sprint model
 
 
 @dataclass(frozen=True)
@@ -83,6 +84,11 @@ def _fit_sprint_x(stamp, x, times):
     if stamp.size < 5 or span <= 0:
         return None
     times = _Times(times)
+    # A body that does not run (standing, frozen, or pacing on the spot) has no sprint to fit:
+    # the model degenerates (v_max -> 0, any start time) and the fit would wander for thousands
+    # of evaluations before being rejected; the local fits follow such a track exactly.
+    if abs(float(np.polyfit(stamp, x, 1)[0])) < MIN_SPRINT_SPEED:
+        return None
     tail = max(3, stamp.size // 4)
     slope = np.polyfit(stamp[-tail:], x[-tail:], 1)[0]
     top = max(abs(slope), 0.1)

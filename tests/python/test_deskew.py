@@ -311,3 +311,15 @@ def test_on_a_simulated_run_deskew_beats_the_paper():
     err = {m: evaluate(rec, m, frames=frames)["summary"]["all"]["mean_error"]
            for m in ("sor", "proposed", "deskew")}
     assert err["deskew"] < 0.7 * err["proposed"] < err["sor"]
+
+
+def test_standing_body_skips_the_sprint_fit():
+    # No advance along x: the sprint model is not fitted (it degenerates), the local fits hold
+    # the body exactly where it stands.
+    rng = np.random.default_rng(8)
+    times = [k * D + D * rng.random(40) for k in range(20)]
+    c = np.tile([5.0, 0.2, 1.0], (20, 1)) + rng.normal(scale=1e-3, size=(20, 3))
+    track = fit_body_track(c, times)
+    assert track.sprint is None
+    for k in range(20):
+        assert np.abs(track.position(k, times[k]) - c[k]).max() < 5e-3
