@@ -35,8 +35,9 @@ PEAK_HALF = 0.20      # m: a contact's still points lie within this of its peak
 MIN_PEAK_SEP = 0.70   # m between two contacts of one foot (two steps; ~1.1 m out of the blocks)
 MIN_POINTS = 4
 GAP_S = 0.06          # a time gap that splits a peak's points into separate visits
-CORE_Q = (0.25, 0.60)  # quantiles of the still points' times: the middle of the stance
-BAND_Q = 0.10         # the stance band: these quantiles of the core points' x
+CORE_Q = (0.40, 0.70)  # quantiles of the still points' times: mid-stance (the first part
+                       # can hold the landing foot slowing down just before it lands)
+BAND_Q = 0.05         # the stance band: these quantiles of the core points' x
 BAND_NEAR = 0.35      # m: core points within this of the peak
 AHEAD_M = 0.05        # m beyond the band's front: the leg reaching forward, not on the ground
 REACH_M = 1.0         # m: points of the leg within this of the contact are looked at
@@ -119,8 +120,7 @@ def _contact(c, xs, ys, ts, still, foot, t_first, t_last):
         core[g] = True
     lo, hi = (float(v) for v in np.quantile(xs[core], [BAND_Q, 1.0 - BAND_Q]))
     y = float(np.median(ys[core]))
-    near = np.abs(xs - c) < REACH_M
-    same_leg = near & (np.abs(ys - y) < SAME_LEG_Y)
+    same_leg = (np.abs(xs - c) < REACH_M) & (np.abs(ys - y) < SAME_LEG_Y)
     band = (lo, hi + AHEAD_M)
     td, td_pinned = _ends(ts, xs, same_leg, ca - LOOK_S, ca, band, forward=False)
     to, to_pinned = _ends(ts, xs, same_leg, cb, cb + LOOK_S, band, forward=True)
