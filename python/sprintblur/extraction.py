@@ -132,7 +132,7 @@ def extract_runner(points, times, config: Optional[ExtractionConfig] = None,
         if idx.size >= cfg.min_points:
             pts = data[idx]
             labels = _core.euclidean_clusters(pts, cfg.cluster_tolerance, cfg.min_cluster_points)
-            chosen = _follow(pts, labels, history, frame.t_ref, cfg)
+            chosen = follow_runner(pts, labels, history, frame.t_ref, cfg)
             chosen = idx[chosen]
         if chosen.size >= cfg.min_points:
             centroids[k] = data[chosen].mean(axis=0)
@@ -144,8 +144,12 @@ def extract_runner(points, times, config: Optional[ExtractionConfig] = None,
     return ExtractionResult(mask, frame_indices, centroids, background, frames)
 
 
-def _follow(pts, labels, history, t_now, cfg) -> np.ndarray:
-    """Positions (into pts) of the runner in this frame, or an empty array."""
+def follow_runner(pts, labels, history, t_now, cfg) -> np.ndarray:
+    """Positions (into pts) of the runner in this frame, or an empty array.
+
+    ``labels``: Euclidean cluster labels of ``pts``; ``history``: up to two (time, centroid)
+    sightings, oldest first; ``cfg``: an ExtractionConfig. Batch and streaming extraction share it.
+    """
     n_clusters = int(labels.max()) + 1 if labels.size else 0
     if n_clusters == 0:
         return np.zeros(0, np.int64)

@@ -369,7 +369,7 @@ class StreamJob:
         if idx.size < e.min_points:
             return np.zeros(0, np.int64)
         labels = _core.euclidean_clusters(pts[idx], e.cluster_tolerance, e.min_cluster_points)
-        chosen = idx[extraction._follow(pts[idx], labels, self._history, t_ref, e)]
+        chosen = idx[extraction.follow_runner(pts[idx], labels, self._history, t_ref, e)]
         if chosen.size < e.min_points:
             return np.zeros(0, np.int64)
         self._history = (self._history + [(t_ref, pts[chosen].mean(axis=0))])[-2:]
