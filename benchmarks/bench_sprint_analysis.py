@@ -43,14 +43,19 @@ def evaluate(rec, extract=False):
     split_err = np.array([s["time"] for s in pr["splits"]]) - time_at_distance(d, sp.v_max, sp.tau)
     steps = [s for s in pr["steps"] if s["detected"]]
     tc = rec.contacts[rec.contacts[:, 2] > 0.05]     # contacts after the block start
-    td_err, found = [], 0
+    td_err, found, used = [], 0, set()
+    foot_ok = 0
     for c in tc:
         e = [s["touchdown"] - c[2] for s in pr["steps"]]
         j = int(np.argmin(np.abs(e))) if e else -1
         if j >= 0 and abs(e[j]) < 0.06:
             found += 1
+            used.add(j)
             if pr["steps"][j]["detected"]:
                 td_err.append(e[j])
+                foot_ok += pr["steps"][j]["foot"] == ("left" if c[1] == 0 else "right")
+    # Contacts reported where the truth has none (doubles, a swing foot taken for a contact).
+    extra = sum(1 for j, s in enumerate(pr["steps"]) if j not in used and s["touchdown"] > 0.05)
     truth_h = truth_steps(rec, pr["half_split_time"])
     h = pr["steps_by_half"]
     return {
@@ -59,7 +64,8 @@ def evaluate(rec, extract=False):
         "v_rmse_model": float(np.sqrt(np.mean((np.asarray(pr["velocity"]["v_model"])[ok] - v_true[ok]) ** 2))),
         "split_err_max_observed": float(np.max(np.abs(split_err[obs]))) if obs.any() else float("nan"),
         "splits_observed": f"{int(obs.sum())}/{len(obs)}",
-        "contacts": f"{found}/{len(tc)} (seen {len(steps)}, inferred {len(pr['steps']) - len(steps)})",
+        "contacts": f"{found}/{len(tc)} (seen {len(steps)}, inferred {len(pr['steps']) - len(steps)}, "
+                    f"extra {extra}, foot right {foot_ok}/{len(td_err)})",
         "td_err_median_abs": float(np.median(np.abs(td_err))), "td_err_max_abs": float(np.max(np.abs(td_err))),
         "td_within_30ms": f"{int(np.sum(np.abs(td_err) <= 0.03))}/{len(td_err)}",
         "freq_err_halves": [round(h[k]["step_frequency"] - truth_h[k]["step_frequency"], 3)
