@@ -13,7 +13,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import curve_fit
 
 
 def centroid_track(frames) -> np.ndarray:
@@ -123,6 +122,8 @@ def fit_displacement_curve(t, displacement, form: str = "sprint", frame_duration
     upper = [max(4.0 * top, 1.0), 20.0, float(t.max())]
     p0 = np.clip(p0, np.add(lower, 1e-9), np.subtract(upper, 1e-9))
     try:
+        from scipy.optimize import curve_fit  # here: SciPy's optimiser costs ~1 s to import
+
         params, _ = curve_fit(model, t, d, p0=p0, bounds=(lower, upper), maxfev=20000)
     except RuntimeError as e:
         raise ValueError(f"the sprint curve did not fit the displacement samples: {e}") from None
