@@ -19,7 +19,7 @@ import numpy as np
 
 from . import _core
 from ._validation import as_points, as_times
-from .frames import split_frames
+from .frames import split_checked
 
 
 @dataclass(frozen=True)
@@ -88,7 +88,10 @@ def background_mask(points, times, voxel_size=0.15, window=0.5, static_fraction=
     allocates anything nor makes the static scene look transient.
     """
     data, _ = as_points(points)
-    t = as_times(times, data.shape[0])
+    return _background(data, as_times(times, data.shape[0]), voxel_size, window, static_fraction)
+
+
+def _background(data, t, voxel_size, window, static_fraction) -> np.ndarray:
     if data.shape[0] == 0:
         return np.zeros(0, bool)
     span = float(t[-1] - t[0])
@@ -117,12 +120,12 @@ def extract_runner(points, times, config: Optional[ExtractionConfig] = None,
     cfg = config or ExtractionConfig()
     data, _ = as_points(points)
     t = as_times(times, data.shape[0])
-    background = background_mask(data, t, cfg.voxel_size, cfg.window, cfg.static_fraction)
+    background = _background(data, t, cfg.voxel_size, cfg.window, cfg.static_fraction)
     candidate = ~background
     if cfg.lane_box is not None:
         box = np.asarray(cfg.lane_box, dtype=float)
         candidate &= ((data >= box[:, 0]) & (data <= box[:, 1])).all(axis=1)
-    frames = split_frames(data, t, frame_duration, keep_empty=False)
+    frames = split_checked(data, t, frame_duration, keep_empty=False)
     mask = np.zeros(data.shape[0], bool)
     frame_indices, centroids = [], np.full((len(frames), 3), np.nan)
     history: list = []  # (time, centroid) of the last sightings

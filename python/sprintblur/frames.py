@@ -61,6 +61,14 @@ def split_frames(points, times, frame_duration: float = 0.05, t0: Optional[float
     """
     data, dtype = as_points(points)
     t = as_times(times, data.shape[0])
+    return split_checked(data if dtype == data.dtype else data.astype(dtype), t, frame_duration, t0, n_frames,
+                         keep_empty=keep_empty, max_frames=max_frames)
+
+
+def split_checked(src: np.ndarray, t: np.ndarray, frame_duration: float = 0.05, t0: Optional[float] = None,
+                  n_frames: Optional[int] = None, *, keep_empty: bool = True,
+                  max_frames: int = MAX_FRAMES) -> list[Frame]:
+    """``split_frames`` on points and times already checked (``as_points`` / ``as_times``)."""
     if not (isinstance(frame_duration, (int, float, np.floating, np.integer)) and not isinstance(frame_duration, bool)
             and np.isfinite(frame_duration) and frame_duration > 0):
         raise ValueError(f"frame_duration must be a finite number > 0, got {frame_duration!r}")
@@ -68,7 +76,7 @@ def split_frames(points, times, frame_duration: float = 0.05, t0: Optional[float
         raise ValueError(f"max_frames must be an integer >= 1, got {max_frames!r}")
     if n_frames is not None and (isinstance(n_frames, bool) or not isinstance(n_frames, (int, np.integer))):
         raise ValueError(f"n_frames must be an integer >= 0, got {n_frames!r}")
-    if data.shape[0] == 0 and n_frames is None:
+    if src.shape[0] == 0 and n_frames is None:
         return []
     start = float(t[0]) if t0 is None else float(t0)
     if not np.isfinite(start):
@@ -79,7 +87,6 @@ def split_frames(points, times, frame_duration: float = 0.05, t0: Optional[float
         n_frames = int(np.floor((t[-1] - start) / frame_duration)) + 1
     if n_frames < 0:
         raise ValueError(f"n_frames must be >= 0, got {n_frames}")
-    src = data if dtype == data.dtype else data.astype(dtype)
     if not keep_empty:
         return _occupied_frames(src, t, start, frame_duration, int(n_frames))
     if n_frames > max_frames:

@@ -78,7 +78,11 @@ def _check_times(t: np.ndarray, frame_duration: float) -> None:
 
 
 def recording_to_track(recording, mounting: Optional[Mounting] = None, sensor_axes: bool = True):
-    """(points in track axes, times, the mounting used) of a PointRecording."""
+    """(points in track axes, times, the mounting used) of a PointRecording; the records of beams
+    without an echo (Livox writes them as (0, 0, 0), a quarter of a Tele-15 file) are dropped."""
+    keep = recording.valid()
+    if not keep.all():
+        recording = recording.subset(keep)
     if not sensor_axes:
         return recording.points, recording.times, None
     mount = mounting or Mounting.from_device(recording.device) or Mounting()
