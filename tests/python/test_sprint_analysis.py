@@ -168,18 +168,63 @@ def test_default_run_against_the_truth(rec, analysis):
     for s, tt in zip(pr["splits"], truth):
         if s["observed"]:
             assert abs(s["time"] - tt) < 0.03
-    # Steps: most contacts after the block start matched (seen, or placed between neighbours);
-    # the second half's step frequency and length against the truth over the same steps.
+    # Steps: every contact after the block start found (seen, none placed), on the right foot,
+    # and nothing else reported; touchdown against the truth contact by contact; both halves'
+    # step frequency and length against the truth over the same steps.
     tc = rec.contacts[rec.contacts[:, 2] > 0.05]
-    td = np.array([s["touchdown"] for s in pr["steps"]])
-    matched = [np.min(np.abs(td - c[2])) < 0.06 for c in tc]
-    assert np.mean(matched) >= 0.8
-    late = tc[tc[:, 2] >= pr["half_split_time"]]
-    true_f = 1.0 / np.mean(np.diff(late[:, 2]))
-    true_l = np.mean(np.diff(late[:, 4]))
-    h = pr["steps_by_half"]["second_half"]
-    assert abs(h["step_frequency"] - true_f) < 0.1 and abs(h["step_length"] - true_l) < 0.05
+    steps = [s for s in pr["steps"] if s["touchdown"] > 0.05]
+    assert len(steps) == len(tc) and all(s["detected"] for s in steps)
+    err = np.array([s["touchdown"] - c[2] for s, c in zip(steps, tc)])
+    assert np.all(np.abs(err) < 0.06)
+    assert np.median(np.abs(err)) < 0.02 and np.mean(np.abs(err) <= 0.03) >= 0.75
+    assert [s["foot"] for s in steps] == ["left" if c[1] == 0 else "right" for c in tc]
+    for half, sel in (("first_half", rec.contacts[:, 2] < pr["half_split_time"]),
+                      ("second_half", rec.contacts[:, 2] >= pr["half_split_time"])):
+        c = rec.contacts[sel]
+        if half == "first_half":            # its last step ends at the second half's first contact
+            c = rec.contacts[: int(sel.sum()) + 1]
+        true_f = 1.0 / np.mean(np.diff(c[:, 2]))
+        true_l = np.mean(np.diff(c[:, 4]))
+        h = pr["steps_by_half"][half]
+        assert abs(h["step_frequency"] - true_f) < 0.1 and abs(h["step_length"] - true_l) < 0.05
     assert pr["fv"]["F0"] > 0 and "FV_imbalance" in pr["fv"]
+
+
+@pytest.mark.slow
+def test_a_hidden_contact_is_placed_between_its_neighbours(rec):
+    # Take away every low point of the right foot around contact 11 (hidden): the contact
+    # is placed, marked not detected, on the right foot, near its true touchdown and position;
+    # its neighbours are still seen.
+    from sprintblur.sprint.body_reference import body_reference
+    from sprintblur.sprint.model_fit import fit_sprint
+    from sprintblur.sprint.steps import find_contacts
+
+    r = rec.labels == rec.LABELS.index("runner")
+    p, t = rec.points_track()[r], rec.times[r]
+    ref = body_reference(p, t)
+    fit = fit_sprint(ref.t, ref.x)
+    k = rec.contacts[11]
+    assert k[1] == 1
+    side = p[:, 1] < np.interp(t, ref.frame_t, ref.frame_y)
+    hide = (t > k[2] - 0.06) & (t < k[3] + 0.06) & (p[:, 2] < 0.4) & side
+    cs = find_contacts(p[~hide], t[~hide], ref.frame_t, ref.frame_y, distance=fit.position)
+    td = np.array([c["touchdown"] for c in cs])
+    j = int(np.argmin(np.abs(td - k[2])))
+    assert not cs[j]["detected"] and cs[j]["foot"] == "right" and not cs[j]["resolved"]
+    assert abs(td[j] - k[2]) < 0.04
+    assert abs((cs[j]["x"] - cs[j - 1]["x"]) - (k[4] - rec.contacts[10, 4])) < 0.15
+    assert cs[j - 1]["detected"] and cs[j + 1]["detected"]
+    assert abs(td[j - 1] - rec.contacts[10, 2]) < 0.06 and abs(td[j + 1] - rec.contacts[12, 2]) < 0.06
+
+
+def test_contacts_refuse_bad_input():
+    from sprintblur.sprint.steps import find_contacts
+
+    with pytest.raises(ValueError, match="shape"):
+        find_contacts(np.zeros((10, 2)), np.zeros(10))
+    with pytest.raises(ValueError, match="times"):
+        find_contacts(np.zeros((10, 3)), np.zeros(9))
+    assert find_contacts(np.zeros((0, 3)), np.zeros(0)) == []
 
 
 def test_profile_output(tmp_path, analysis):

@@ -39,6 +39,7 @@ CORE_Q = (0.40, 0.70)  # quantiles of the still points' times: mid-stance (the f
                        # can hold the landing foot slowing down just before it lands)
 BAND_Q = 0.05         # the stance band: these quantiles of the core points' x
 BAND_NEAR = 0.35      # m: core points within this of the peak
+BEHIND_M = 0.0        # m behind the band's rear: still the stance foot
 AHEAD_M = 0.05        # m beyond the band's front: the leg reaching forward, not on the ground
 REACH_M = 1.0         # m: points of the leg within this of the contact are looked at
 LOOK_S = 0.25         # s before / after the core searched for the ends
@@ -121,7 +122,7 @@ def _contact(c, xs, ys, ts, still, foot, t_first, t_last):
     lo, hi = (float(v) for v in np.quantile(xs[core], [BAND_Q, 1.0 - BAND_Q]))
     y = float(np.median(ys[core]))
     same_leg = (np.abs(xs - c) < REACH_M) & (np.abs(ys - y) < SAME_LEG_Y)
-    band = (lo, hi + AHEAD_M)
+    band = (lo - BEHIND_M, hi + AHEAD_M)
     td, td_pinned = _ends(ts, xs, same_leg, ca - LOOK_S, ca, band, forward=False)
     to, to_pinned = _ends(ts, xs, same_leg, cb, cb + LOOK_S, band, forward=True)
     g_t0, g_t1 = float(ts[g].min()), float(ts[g].max())
@@ -233,7 +234,7 @@ def _fill_gaps(contacts: list, distance=None) -> list:
         n_missing = max(n_missing, 0)
         for j in range(1, n_missing + 1):
             u = j / (n_missing + 1)
-            tdi = a["touchdown"] + u * gap
+            tdi = float(a["touchdown"] + u * gap)
             if distance is not None:
                 da, db, di = (float(distance(v)) for v in (a["touchdown"], b["touchdown"], tdi))
                 u_x = (di - da) / (db - da) if db > da else u
@@ -242,7 +243,7 @@ def _fill_gaps(contacts: list, distance=None) -> list:
             foot = None
             if a["foot"] is not None:
                 foot = a["foot"] if j % 2 == 0 else ("left" if a["foot"] == "right" else "right")
-            out.append({"touchdown": tdi, "toe_off": tdi, "x": a["x"] + u_x * (b["x"] - a["x"]),
+            out.append({"touchdown": tdi, "toe_off": tdi, "x": float(a["x"] + u_x * (b["x"] - a["x"])),
                         "y": float("nan"), "foot": foot, "n_points": 0, "span": 0.0, "resolved": False,
                         "detected": False})
         out.append(b)
