@@ -180,8 +180,8 @@ def _sequence(cands: list) -> list:
     weak = [c for c in cands if c["span"] < MIN_SPAN_S]
     kept = []
     for c in strong:
-        # One foot cannot land twice within a step period (the other foot can).
-        if kept and c["foot"] == kept[-1]["foot"] and c["touchdown"] - kept[-1]["touchdown"] < MIN_PERIOD_S:
+        # No two touchdowns within the shortest step period: of the two, the one with more points.
+        if kept and c["touchdown"] - kept[-1]["touchdown"] < MIN_PERIOD_S:
             if c["n_points"] > kept[-1]["n_points"]:
                 kept[-1] = c
             continue
