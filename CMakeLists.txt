@@ -21,6 +21,7 @@ find_package(PCL 1.10 REQUIRED COMPONENTS common filters kdtree search)
 # The core: neighbour index, statistical outlier removal, constrained-centroid correction, grouping.
 add_library(sprintblur_core STATIC
   cpp/src/neighbor_index.cpp
+  cpp/src/uniform_grid.cpp
   cpp/src/outlier_removal.cpp
   cpp/src/correction.cpp
   cpp/src/clustering.cpp

@@ -7,6 +7,7 @@
 
 #include "sprintblur/limits.hpp"
 #include "sprintblur/parallel.hpp"
+#include "sprintblur/uniform_grid.hpp"
 
 namespace sprintblur {
 
@@ -16,16 +17,114 @@ void validate_region(const CorrectionRegion& region) {
   check_radius(region.z_limit, "z_t", true);
 }
 
+namespace {
+
+// The region is symmetric (|p_i - p_j| <= r etc. holds for (i, j) exactly when for (j, i): the
+// differences only change sign), so every pair is tested once and added to both points' sums.
+// Cells of the region's box: each point's region lies in its 3x3x3 cells; of those, a cell pairs
+// with itself and the 13 cells after it in key order, four rows of cells plus the rest of its own.
+//
+// The pairs are visited slab by slab (a slab: the cells of one z); a slab's pairs touch only it
+// and the next one, so the even slabs can run in parallel, then the odd ones. Every point's sums
+// are added up in the same order whatever the number of threads.
+void grid_correction(CloudView cloud, const CorrectionRegion& region, const UniformGrid& grid, double* out,
+                     std::uint32_t* neighbour_counts, int threads) {
+  const std::size_t n = cloud.size;
+  const double r2 = region.radius * region.radius;
+  const double yl = region.y_limit, zl = region.z_limit;
+  const double* X = grid.x();
+  const double* Y = grid.y();
+  const double* Z = grid.z();
+  std::vector<double> sx(X, X + n), sy(Y, Y + n), sz(Z, Z + n);  // P_i itself
+  std::vector<std::uint32_t> count(n, 1);
+  const std::vector<UniformGrid::Cell>& cells = grid.cells();
+  // Cells of each slab: [slab_begin[s], slab_begin[s + 1]).
+  const std::size_t slabs = static_cast<std::size_t>(grid.dim(2));
+  std::vector<std::size_t> slab_begin(slabs + 1, cells.size());
+  for (std::size_t c = cells.size(); c-- > 0;) slab_begin[static_cast<std::size_t>(cells[c].c[2])] = c;
+  for (std::size_t s = slabs; s-- > 0;) slab_begin[s] = std::min(slab_begin[s], slab_begin[s + 1]);
+
+  auto pairs_of_cell = [&](const UniformGrid::Cell& cell) {
+    const std::int64_t cx = cell.c[0], cy = cell.c[1], cz = cell.c[2];
+    std::pair<std::uint32_t, std::uint32_t> rows[4] = {grid.row(cx - 1, cx + 1, cy + 1, cz),
+                                                       grid.row(cx - 1, cx + 1, cy - 1, cz + 1),
+                                                       grid.row(cx - 1, cx + 1, cy, cz + 1),
+                                                       grid.row(cx - 1, cx + 1, cy + 1, cz + 1)};
+    // The rest of the own cell and the next cell along x: one run of positions.
+    const std::uint32_t own_end = grid.row(cx, cx + 1, cy, cz).second;
+    for (std::uint32_t i = cell.begin; i < cell.end; ++i) {
+      const double px = X[i], py = Y[i], pz = Z[i];
+      double ax = 0.0, ay = 0.0, az = 0.0;
+      std::uint32_t an = 0;
+      auto visit = [&](std::uint32_t b, std::uint32_t e) {
+        for (std::uint32_t j = b; j < e; ++j) {
+          const double dx = X[j] - px, dy = Y[j] - py, dz = Z[j] - pz;
+          if (std::fabs(dy) <= yl && std::fabs(dz) <= zl && dx * dx + dy * dy + dz * dz <= r2) {
+            ax += X[j];
+            ay += Y[j];
+            az += Z[j];
+            ++an;
+            sx[j] += px;
+            sy[j] += py;
+            sz[j] += pz;
+            ++count[j];
+          }
+        }
+      };
+      visit(i + 1, own_end);
+      for (const auto& r : rows) visit(r.first, r.second);
+      sx[i] += ax;
+      sy[i] += ay;
+      sz[i] += az;
+      count[i] += an;
+    }
+  };
+  // Small clouds stay on the calling thread (the same order of additions either way).
+  const int workers = n >= 4096 ? threads : 1;
+  for (std::size_t parity = 0; parity < 2; ++parity) {
+    const std::size_t jobs = (slabs + 1 - parity) / 2;
+    parallel_for(jobs, workers, 1, [&](std::size_t begin, std::size_t end) {
+      for (std::size_t job = begin; job < end; ++job) {
+        const std::size_t s = 2 * job + parity;
+        for (std::size_t c = slab_begin[s]; c < slab_begin[s + 1]; ++c) pairs_of_cell(cells[c]);
+      }
+    });
+  }
+  const std::vector<std::uint32_t>& order = grid.order();
+  for (std::size_t p = 0; p < n; ++p) {
+    const std::size_t i = order[p];
+    const double c = static_cast<double>(count[p]);
+    out[3 * i + 0] = sx[p] / c;
+    out[3 * i + 1] = sy[p] / c;
+    out[3 * i + 2] = sz[p] / c;
+    if (neighbour_counts) neighbour_counts[i] = count[p];
+  }
+}
+
+}  // namespace
+
 void constrained_centroid(CloudView cloud, const CorrectionRegion& region, double* out,
                           std::uint32_t* neighbour_counts, int threads) {
   validate_region(region);
   check_threads(threads);
   if (cloud.size == 0) return;
+  check_coordinates(cloud.data, cloud.size, "points");
   const double r2 = region.radius * region.radius;
   // The region lies inside the box x +- r, y +- min(r, y_t), z +- min(r, z_t): query that box,
   // which stays small when y_t and z_t are, then apply the exact tests.
   const double half[3] = {region.radius, std::min(region.radius, region.y_limit),
                           std::min(region.radius, region.z_limit)};
+  // A uniform grid of the box's cells where the box is finite and not empty and the grid is not
+  // too fine for the cloud; the kd-tree otherwise (r_t = inf, r_t = 0, or a box far below the
+  // cloud's extent).
+  if (std::isfinite(half[0]) && std::isfinite(half[1]) && std::isfinite(half[2]) && half[0] > 0.0 &&
+      half[1] > 0.0 && half[2] > 0.0) {
+    const UniformGrid grid(cloud, half);
+    if (grid.usable()) {
+      grid_correction(cloud, region, grid, out, neighbour_counts, threads);
+      return;
+    }
+  }
   // Scale the tree so the box is a cube (axes with a zero or unbounded extent stay as they are).
   double scale[3];
   // Extents below 1e-200 m are scaled as if they were 1e-200 m: 1 / half would overflow (or
