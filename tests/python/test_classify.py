@@ -130,3 +130,17 @@ def test_synthetic_shapes_are_upright_and_sized():
         assert np.ptp(c[:, 2]) == pytest.approx(h, abs=0.05) and np.ptp(c[:, 1]) == pytest.approx(wy, abs=0.05)
     with pytest.raises(ValueError):
         measures.synthetic_cloud("cube")
+
+
+def test_evaluate_command_with_the_lidar40_instrument(tmp_path, capsys):
+    from sprintblur.cli import main
+
+    frames = {f"none/{i}": _person(i + 1) for i in range(3)}
+    frames.update({f"board/{i}": measures.synthetic_cloud("board", seed=i) for i in range(3)})
+    np.savez(tmp_path / "f.npz", **frames)
+    assert main(["evaluate", "--instrument", "lidar40", "--frames", str(tmp_path / "f.npz"), "--repeats", "1"]) == 0
+    text = capsys.readouterr().out
+    assert "Table I" in text and "board" in text
+    # --measures needs the forty-class data: a missing folder is refused before anything runs.
+    assert main(["evaluate", "--measures", str(tmp_path / "m"), "--data", str(tmp_path / "missing")]) == 2
+    assert not (tmp_path / "m").exists()
