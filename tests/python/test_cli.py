@@ -1,9 +1,12 @@
 import subprocess
 import sys
 
+import pytest
+
 from sprintblur.cli import main
 
 
+@pytest.mark.slow
 def test_demo_runs_and_reports(capsys, tmp_path):
     out_dir = tmp_path / "demo"
     assert main(["demo", "--out", str(out_dir), "--no-recognition"]) == 0
@@ -69,6 +72,7 @@ def test_correct_writes_frames_and_refuses_to_overwrite(tmp_path, capsys):
     assert src.read_bytes() == before  # the input is never touched
 
 
+@pytest.mark.slow
 def test_report_and_info_commands(tmp_path, capsys):
     src = _scene_file(tmp_path)
     assert main(["info", str(src)]) == 0
@@ -174,6 +178,7 @@ def test_text_columns_and_time_options_reach_the_reader(tmp_path, capsys):
     _one_line_exit_2(capsys, base + ["-o", str(tmp_path / "d")], "time")
 
 
+@pytest.mark.slow
 def test_help_imports_no_torch():
     code = "import sys; from sprintblur.cli import build_parser; build_parser(); print('torch' in sys.modules)"
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)

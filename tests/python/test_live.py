@@ -108,6 +108,7 @@ def test_sensor_that_stops_and_restarts(tmp_path, packets):
     assert s["frames_closed"] >= 12 + 2 and s["late_packets"] == 0
 
 
+@pytest.mark.slow
 def test_stream_grouping_does_not_change_frames(packets):
     path, _ = packets
     a = run_lvx(path, batch=1).frames

@@ -209,6 +209,7 @@ def test_cli_simulate(tmp_path, capsys):
         args.func(args)
 
 
+@pytest.mark.slow
 def test_default_run_generates_within_a_minute(tmp_path):
     t0 = time.perf_counter()
     r = default_recording(cache_dir=tmp_path)
