@@ -25,7 +25,6 @@ from dataclasses import dataclass
 from typing import Optional, Sequence
 
 import numpy as np
-from scipy.optimize import curve_fit
 
 from . import _core
 from ._validation import TIME_LIMIT
@@ -95,6 +94,8 @@ def _fit_sprint_x(stamp, x, times):
     lower = [-np.inf, 0.0, 0.05, float(stamp.min()) - max(span, 1.0)]
     upper = [np.inf, 4.0 * top + 1.0, 20.0, float(stamp.max())]
     p0 = np.clip([float(x[0]), top, 1.2, float(stamp.min()) - 0.05], np.add(lower, 1e-9), np.subtract(upper, 1e-9))
+    from scipy.optimize import curve_fit  # here: SciPy's optimiser costs ~1 s to import
+
     try:
         # First on the frames' mean times (cheap), then on the exact frame means of the model.
         p, _ = curve_fit(lambda t, x0, v, tau, ts: x0 + sprint_distance(t, v, tau, ts), stamp, x, p0=p0,
