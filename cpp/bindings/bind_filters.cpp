@@ -130,8 +130,7 @@ struct SorOutput {
 
 void run_sor(CloudView cloud, int k, double std_ratio, SorDefinition def, int threads, bool* keep,
              double* mean, double& threshold) {
-  NeighborIndex index(cloud);
-  SorResult r = statistical_outlier_removal(index, k, std_ratio, def, threads);
+  SorResult r = statistical_outlier_removal(cloud, k, std_ratio, def, threads);
   std::copy(r.keep.begin(), r.keep.end(), keep);
   std::copy(r.mean_distance.begin(), r.mean_distance.end(), mean);
   threshold = r.threshold;

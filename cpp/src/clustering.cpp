@@ -8,6 +8,7 @@
 
 #include "sprintblur/limits.hpp"
 #include "sprintblur/neighbor_index.hpp"
+#include "sprintblur/uniform_grid.hpp"
 
 namespace sprintblur {
 
@@ -31,17 +32,42 @@ struct DisjointSets {
   }
 };
 
-}  // namespace
+// Points closer than `tolerance` joined on a uniform grid of cells of the tolerance: a point's
+// neighbours lie in its 3x3x3 cells, and every pair is tested once (a cell with itself and the 13
+// cells after it in key order: the rest of its own row and four rows of three cells).
+bool grid_unions(CloudView cloud, double tolerance, DisjointSets& sets) {
+  const double reach[3] = {tolerance, tolerance, tolerance};
+  const UniformGrid grid(cloud, reach);
+  if (!grid.usable()) return false;
+  const double t2 = tolerance * tolerance;
+  const double* X = grid.x();
+  const double* Y = grid.y();
+  const double* Z = grid.z();
+  const std::vector<std::uint32_t>& order = grid.order();
+  for (const UniformGrid::Cell& cell : grid.cells()) {
+    const std::int64_t cx = cell.c[0], cy = cell.c[1], cz = cell.c[2];
+    const std::pair<std::uint32_t, std::uint32_t> rows[4] = {
+        grid.row(cx - 1, cx + 1, cy + 1, cz), grid.row(cx - 1, cx + 1, cy - 1, cz + 1),
+        grid.row(cx - 1, cx + 1, cy, cz + 1), grid.row(cx - 1, cx + 1, cy + 1, cz + 1)};
+    const std::uint32_t own_end = grid.row(cx, cx + 1, cy, cz).second;
+    for (std::uint32_t i = cell.begin; i < cell.end; ++i) {
+      const double px = X[i], py = Y[i], pz = Z[i];
+      auto visit = [&](std::uint32_t b, std::uint32_t e) {
+        for (std::uint32_t j = b; j < e; ++j) {
+          const double dx = X[j] - px, dy = Y[j] - py, dz = Z[j] - pz;
+          if (dx * dx + dy * dy + dz * dz <= t2) sets.unite(order[i], order[j]);
+        }
+      };
+      visit(i + 1, own_end);
+      for (const auto& r : rows) visit(r.first, r.second);
+    }
+  }
+  return true;
+}
 
-std::vector<std::int32_t> euclidean_clusters(CloudView cloud, double tolerance, std::size_t min_size) {
-  check_radius(tolerance, "cluster tolerance", false);
-  if (tolerance == 0.0) throw std::invalid_argument("cluster tolerance must be > 0, got 0");
-  const std::size_t n = cloud.size;
-  std::vector<std::int32_t> labels(n, -1);
-  if (n == 0) return labels;
-  // A box query of half-width `tolerance`, then the sphere test: the box prunes the tree.
+// The same unions from box queries in a kd-tree.
+void kdtree_unions(CloudView cloud, double tolerance, DisjointSets& sets) {
   const NeighborIndex index(cloud);
-  DisjointSets sets(n);
   const double t2 = tolerance * tolerance;
   for (std::size_t i : index.leaf_order()) {
     const double* p = cloud.point(i);
@@ -53,6 +79,17 @@ std::vector<std::int32_t> euclidean_clusters(CloudView cloud, double tolerance, 
       if (dx * dx + dy * dy + dz * dz <= t2) sets.unite(i, j);
     });
   }
+}
+
+std::vector<std::int32_t> clusters(CloudView cloud, double tolerance, std::size_t min_size, bool use_grid) {
+  check_radius(tolerance, "cluster tolerance", false);
+  if (tolerance == 0.0) throw std::invalid_argument("cluster tolerance must be > 0, got 0");
+  check_coordinates(cloud.data, cloud.size, "points");
+  const std::size_t n = cloud.size;
+  std::vector<std::int32_t> labels(n, -1);
+  if (n == 0) return labels;
+  DisjointSets sets(n);
+  if (!use_grid || !grid_unions(cloud, tolerance, sets)) kdtree_unions(cloud, tolerance, sets);
   // Order the clusters by size, then by their first point, so labels do not depend on the tree.
   std::vector<std::size_t> root(n), first(n, n), count(n, 0);
   for (std::size_t i = 0; i < n; ++i) {
@@ -70,6 +107,16 @@ std::vector<std::int32_t> euclidean_clusters(CloudView cloud, double tolerance, 
   for (std::size_t k = 0; k < roots.size(); ++k) label_of[roots[k]] = static_cast<std::int32_t>(k);
   for (std::size_t i = 0; i < n; ++i) labels[i] = label_of[root[i]];
   return labels;
+}
+
+}  // namespace
+
+std::vector<std::int32_t> euclidean_clusters(CloudView cloud, double tolerance, std::size_t min_size) {
+  return clusters(cloud, tolerance, min_size, true);
+}
+
+std::vector<std::int32_t> euclidean_clusters_kdtree(CloudView cloud, double tolerance, std::size_t min_size) {
+  return clusters(cloud, tolerance, min_size, false);
 }
 
 }  // namespace sprintblur

@@ -101,6 +101,13 @@ void grid_correction(CloudView cloud, const CorrectionRegion& region, const Unif
   }
 }
 
+// The region lies inside the box x +- r, y +- min(r, y_t), z +- min(r, z_t).
+void region_box(const CorrectionRegion& region, double half[3]) {
+  half[0] = region.radius;
+  half[1] = std::min(region.radius, region.y_limit);
+  half[2] = std::min(region.radius, region.z_limit);
+}
+
 }  // namespace
 
 void constrained_centroid(CloudView cloud, const CorrectionRegion& region, double* out,
@@ -109,11 +116,8 @@ void constrained_centroid(CloudView cloud, const CorrectionRegion& region, doubl
   check_threads(threads);
   if (cloud.size == 0) return;
   check_coordinates(cloud.data, cloud.size, "points");
-  const double r2 = region.radius * region.radius;
-  // The region lies inside the box x +- r, y +- min(r, y_t), z +- min(r, z_t): query that box,
-  // which stays small when y_t and z_t are, then apply the exact tests.
-  const double half[3] = {region.radius, std::min(region.radius, region.y_limit),
-                          std::min(region.radius, region.z_limit)};
+  double half[3];
+  region_box(region, half);
   // A uniform grid of the box's cells where the box is finite and not empty and the grid is not
   // too fine for the cloud; the kd-tree otherwise (r_t = inf, r_t = 0, or a box far below the
   // cloud's extent).
@@ -125,6 +129,18 @@ void constrained_centroid(CloudView cloud, const CorrectionRegion& region, doubl
       return;
     }
   }
+  constrained_centroid_kdtree(cloud, region, out, neighbour_counts, threads);
+}
+
+void constrained_centroid_kdtree(CloudView cloud, const CorrectionRegion& region, double* out,
+                                 std::uint32_t* neighbour_counts, int threads) {
+  validate_region(region);
+  check_threads(threads);
+  if (cloud.size == 0) return;
+  const double r2 = region.radius * region.radius;
+  // Query the region's box, which stays small when y_t and z_t are, then apply the exact tests.
+  double half[3];
+  region_box(region, half);
   // Scale the tree so the box is a cube (axes with a zero or unbounded extent stay as they are).
   double scale[3];
   // Extents below 1e-200 m are scaled as if they were 1e-200 m: 1 / half would overflow (or

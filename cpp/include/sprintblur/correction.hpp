@@ -24,9 +24,19 @@ void validate_region(const CorrectionRegion& region);
 
 // Writes the corrected cloud (cloud.size x 3, row-major) to `out`, which must not alias the
 // input. If `neighbour_counts` is given, it receives n for every point (>= 1, itself included).
-// Builds its own kd-tree, shaped to the region's bounding box. Coordinates outside the range of
-// sprintblur/limits.hpp are refused (std::invalid_argument).
+// Coordinates outside the range of sprintblur/limits.hpp are refused (std::invalid_argument).
+//
+// Searches a uniform grid of cells of the region's bounding box (r_t, min(r_t, y_t),
+// min(r_t, z_t)), testing every pair of points once (the region is symmetric) and adding it to
+// both points' sums. Where that box is infinite or empty (r_t = inf or 0, y_t or z_t = 0), or its
+// cells would be far too small for the cloud's extent, it uses constrained_centroid_kdtree.
+// The result does not depend on the number of threads.
 void constrained_centroid(CloudView cloud, const CorrectionRegion& region, double* out,
                           std::uint32_t* neighbour_counts = nullptr, int threads = 1);
+
+// The same correction from a kd-tree scaled so that the region's box is a cube, one box query a
+// point (the same neighbour sets; the sums in another order, so equal to about 1e-15 relative).
+void constrained_centroid_kdtree(CloudView cloud, const CorrectionRegion& region, double* out,
+                                 std::uint32_t* neighbour_counts = nullptr, int threads = 1);
 
 }  // namespace sprintblur

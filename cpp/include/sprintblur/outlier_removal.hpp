@@ -24,7 +24,15 @@ struct SorResult {
 };
 
 // Throws std::invalid_argument when k is out of range for the cloud or std_ratio is not finite.
+// The k nearest from the index's kd-tree.
 SorResult statistical_outlier_removal(const NeighborIndex& index, int k, double std_ratio,
                                       SorDefinition definition, int threads = 1);
+
+// The same result (bit for bit: the same mean distances, threshold and mask) with the k nearest
+// from a uniform grid of cells holding about k points each, the candidates gathered once per
+// cell; the kd-tree where no grid can be built. Coordinates outside the range of
+// sprintblur/limits.hpp are refused (std::invalid_argument).
+SorResult statistical_outlier_removal(CloudView cloud, int k, double std_ratio, SorDefinition definition,
+                                      int threads = 1);
 
 }  // namespace sprintblur
