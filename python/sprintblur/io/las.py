@@ -118,19 +118,24 @@ def check_header(path):
                     raise ValueError(f"{path}: LAS EVLR {i} at byte {pos} announces {length} bytes, past the end "
                                      f"of the file ({size} bytes)")
                 pos += 60 + length
-    if head[104] & 0xC0:
-        _check_chunk_table(path, size, head, point_offset)
     # The VLRs' lengths (u16 each) must fit between the header and the points.
-    pos = header_size
+    pos, laszip = header_size, None
     with open(path, "rb") as f:
         for i in range(n_vlrs):
-            f.seek(pos + 2 + 16 + 2)
-            word = f.read(2)
-            if len(word) < 2:
+            f.seek(pos)
+            vh = f.read(54)
+            if len(vh) < 54:
                 raise ValueError(f"{path}: LAS VLR {i} header truncated at byte {pos}")
-            pos += 54 + struct.unpack("<H", word)[0]
+            user, record_id, length = vh[2:18].split(b"\0", 1)[0], *struct.unpack_from("<HH", vh, 18)
+            if user == b"laszip encoded" and record_id == 22204:
+                laszip = f.read(length)
+            pos += 54 + length
             if pos > point_offset:
                 raise ValueError(f"{path}: LAS VLR {i} runs past the point data offset {point_offset}")
+    if head[104] & 0xC0:
+        table = _check_chunk_table(path, size, head, point_offset)
+        if laszip is not None:
+            _check_layered_chunks(path, head, point_offset, table, laszip)
 
 
 def _check_count(path, h, n_read, limits):
@@ -174,6 +179,51 @@ def _check_chunk_table(path, size, head, point_offset):
     if n_chunks > max(n_points, 1) or n_chunks > table - point_offset:
         raise ValueError(f"{path}: LAZ chunk table announces {n_chunks} chunks for {n_points} points in "
                          f"{table - point_offset} bytes of point data")
+    return table
+
+
+# Layers a LAZ 1.4 item is stored in (laszip's layered compression): POINT14, RGB14, RGBNIR14,
+# WAVEPACKET14; BYTE14 has one layer a byte.
+_LAYERS = {10: 9, 11: 1, 12: 2, 13: 1}
+
+
+def _check_layered_chunks(path, head, point_offset, table, laszip: bytes):
+    """Walk the chunks of a layered LAZ (point formats 6-10): each announces its point count and the
+    byte size of every layer, which the LAZ backend allocates before decoding. Sizes the point
+    data cannot hold are refused here."""
+    if len(laszip) < 34:
+        raise ValueError(f"{path}: LAZ description (laszip VLR) truncated ({len(laszip)} bytes)")
+    compressor, chunk_size = struct.unpack_from("<H", laszip, 0)[0], struct.unpack_from("<I", laszip, 12)[0]
+    n_items = struct.unpack_from("<H", laszip, 32)[0]
+    if compressor != 3 or len(laszip) < 34 + 6 * n_items:
+        return   # point-wise compression: no per-chunk sizes to check
+    layers, raw_size = 0, 0
+    for k in range(n_items):
+        kind, isize, _ = struct.unpack_from("<HHH", laszip, 34 + 6 * k)
+        raw_size += isize
+        if kind == 14:
+            layers += isize
+        elif kind in _LAYERS:
+            layers += _LAYERS[kind]
+        else:
+            return   # an item this check does not know: left to the backend
+    n_points = struct.unpack_from("<I", head, 107)[0]
+    if head[25] >= 4 and len(head) >= 255:
+        n_points = max(n_points, struct.unpack_from("<Q", head, 247)[0])
+    pos, left, i = point_offset + 8, n_points, 0
+    with open(path, "rb") as f:
+        while left > 0 and pos < table:
+            f.seek(pos + raw_size)
+            words = f.read(4 + 4 * layers)
+            if len(words) < 4 + 4 * layers:
+                raise ValueError(f"{path}: LAZ chunk {i} header truncated at byte {pos}")
+            count, *sizes = struct.unpack(f"<I{layers}I", words)
+            end = pos + raw_size + len(words) + sum(sizes)
+            if count < 1 or count > left or (chunk_size != 0xFFFFFFFF and count > chunk_size) or end > table:
+                raise ValueError(f"{path}: LAZ chunk {i} at byte {pos} announces {count} points and "
+                                 f"{sum(sizes):,} bytes of layers, which the point data (to byte {table}) "
+                                 f"cannot hold")
+            pos, left, i = end, left - count, i + 1
 
 
 def read_las(path, *, max_points=None, limits=None) -> PointRecording:
