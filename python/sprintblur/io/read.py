@@ -82,8 +82,8 @@ def _check_options(path, fmt, fn, options, extra=()):
     if bad:
         text = [k for k in bad if k in TEXT_OPTIONS]
         if text:
-            raise ValueError(f"{path}: the {fmt} format takes no {', '.join(text)} option (only plain text and "
-                             f"CSV point lists do; this reader takes: {', '.join(params) or 'none'})")
+            raise ValueError(f"{path}: the {fmt} format takes no {', '.join(text)} option (only plain XYZ/CSV/TXT "
+                             f"point lists do; this reader takes: {', '.join(params) or 'none'})")
         raise ValueError(f"{path}: the {fmt} reader takes no option {', '.join(bad)} "
                          f"(it takes: {', '.join(params) or 'none'})")
 
