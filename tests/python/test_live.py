@@ -172,17 +172,46 @@ def test_live_with_replay_as_sensor_then_streaming_equals_kept_file(tmp_path, pa
     assert s["sensor"]["discovered"]["broadcast_code"] == "0TFDH5SIM000001"
     assert s["sensor"]["heartbeat_acks"] >= 1
     assert s["packets"] == 7500 and s["lost_packets"] == 0 and s["frames"] > 40
-    # The same job over the recording live kept: the same frames, to 1e-9.
+    # `correct --streaming` over the recording live kept: the same frames, to 1e-9.
     again = tmp_path / "again"
-    rc = subprocess.run([sys.executable, "-m", "sprintblur", "live", "--from-file", str(out / "recording.lvx"),
+    rc = subprocess.run([sys.executable, "-m", "sprintblur", "correct", str(out / "recording.lvx"), "--streaming",
                          "-o", str(again), "--format", "npz"], capture_output=True, text=True, timeout=120)
     assert rc.returncode == 0, rc.stderr
-    live = sorted(os.listdir(out / "frames"))
-    offline = sorted(f for f in os.listdir(again / "frames") if f.startswith("frame_"))
-    live = [f for f in live if f.startswith("frame_")]
+    live = sorted(f for f in os.listdir(out / "frames") if f.startswith("frame_"))
+    offline = sorted(f for f in os.listdir(again) if f.startswith("frame_"))
     assert live == offline and len(live) == s["frames"]
     for name in live:
-        a, b = np.load(out / "frames" / name), np.load(again / "frames" / name)
+        a, b = np.load(out / "frames" / name), np.load(again / name)
         pa = np.stack([a["x"], a["y"], a["z"]], 1) if "x" in a else a["points"]
         pb = np.stack([b["x"], b["y"], b["z"]], 1) if "x" in b else b["points"]
         assert pa.shape == pb.shape and np.abs(pa - pb).max(initial=0) <= 1e-9
+    # Its parameters are live's, frame by frame.
+    pl = json.loads((out / "frames" / "frames.json").read_text())
+    pc = json.loads((again / "frames.json").read_text())
+    for key in ("r_t", "y_t", "z_t", "n_raw", "n_out"):
+        assert np.allclose(_column(pl, key), _column(pc, key), atol=1e-9, rtol=0), key
+
+
+def _column(table, key):
+    return np.asarray(table["parameters"][key], float)
+
+
+def test_correct_streaming_writes_what_the_stream_job_gives(tmp_path, packets):
+    path, _ = packets
+    out = tmp_path / "s"
+    from sprintblur.cli import main
+
+    assert main(["correct", path, "--streaming", "-o", str(out), "--format", "npz", "--method", "previous"]) == 0
+    job = run_lvx(path, StreamConfig(method="previous"))
+    names = sorted(f for f in os.listdir(out) if f.startswith("frame_"))
+    assert names == [f"frame_{f.index:05d}.npz" for f in job.frames]
+    for f in job.frames[::10]:
+        assert np.array_equal(np.load(out / f"frame_{f.index:05d}.npz")["points"], f.points)
+
+
+def test_correct_streaming_refuses_what_is_not_lvx_v1(tmp_path):
+    bad = tmp_path / "cloud.csv"
+    bad.write_text("x,y,z,time\n0,0,0,0\n")
+    r = subprocess.run([sys.executable, "-m", "sprintblur", "correct", str(bad), "--streaming", "-o",
+                        str(tmp_path / "o")], capture_output=True, text=True, timeout=60)
+    assert r.returncode != 0 and "LVX v1.1" in r.stderr and not (tmp_path / "o").exists()

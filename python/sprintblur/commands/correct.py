@@ -21,7 +21,8 @@ def register(sub) -> None:
         epilog="examples:\n"
                "  sprintblur correct sprint.lvx -o corrected/\n"
                "  sprintblur correct sprint.lvx -o corrected.npz --one-file --method previous\n"
-               "  sprintblur correct runner.csv --track-axes --no-extract -o out/ --format ply")
+               "  sprintblur correct runner.csv --track-axes --no-extract -o out/ --format ply\n"
+               "  sprintblur correct session1/recording.lvx --streaming -o again/   # what live gave")
     add_input_options(p)
     p.add_argument("-o", "--output", required=True, help="output folder (or file with --one-file)")
     p.add_argument("--method", choices=METHODS, default="proposed", help="what to apply (default proposed)")
@@ -29,6 +30,9 @@ def register(sub) -> None:
                    help="output format (default: from the output's extension, else pcd)")
     p.add_argument("--one-file", action="store_true", help="write all frames into one file with a frame field")
     p.add_argument("--overwrite", action="store_true", help="replace existing outputs")
+    p.add_argument("--streaming", action="store_true",
+                   help="run the live streaming job over an LVX v1.1 recording (r_t, y_t, z_t from the frames "
+                        "so far, as 'sprintblur live' does them): the same frames live gave")
     p.set_defaults(func=run)
 
 
@@ -52,9 +56,55 @@ def check_output(args) -> None:
         check_output_folder(args.output, args.overwrite, [args.input])
 
 
+def streaming_config(args, path):
+    """The streaming job's configuration from correct's options: method, mount (--mount,
+    --track-axes, else the file's extrinsics, else the default), chain config, lane box, extraction."""
+    from ..extraction import ExtractionConfig
+    from ..live.stream import StreamConfig, lvx_mounting
+    from ..mounting import Mounting
+    from ._common import chain_config, parse_lane_box
+
+    stored = lvx_mounting(path)
+    if args.mount:
+        mount = Mounting.parse(args.mount)
+    elif args.track_axes:
+        mount = Mounting(0.0, 0.0, 0.0)
+    else:
+        mount = stored or Mounting()
+    ext = ExtractionConfig()
+    if args.lane_box:
+        v = parse_lane_box(args.lane_box)
+        ext = ExtractionConfig(lane_box=((v[0], v[1]), (v[2], v[3]), (v[4], v[5])))
+    return StreamConfig(method=args.method, chain=chain_config(args), extraction=ext, mount=mount,
+                        extract=not args.no_extract)
+
+
+def run_streaming(args) -> int:
+    from ..live.stream import write_lvx_frames
+    from ._common import check_input_file
+
+    path = check_input_file(args.input)
+    if args.input_format not in (None, "lvx"):
+        raise ValueError(f"--streaming takes an LVX v1.1 recording, not --input-format {args.input_format}")
+    cfg = streaming_config(args, path)
+    check_output(args)
+    fmt = args.format or (None if args.one_file else "pcd")
+    job, written = write_lvx_frames(path, args.output, cfg, format=fmt, one_file=args.one_file,
+                                    overwrite=args.overwrite)
+    p = job.parameters()
+    print(f"{args.method} (streaming): {len(job.frames)} frames, {int(p['n_raw'].sum())} runner points -> "
+          f"{int(p['n_out'].sum())}; r_t {p['r_t'].min():.3f}-{p['r_t'].max():.3f} m, "
+          f"y_t {np.median(p['y_t']):.3f} m, z_t {np.median(p['z_t']):.3f} m (medians); "
+          f"{1e3 * job.process_seconds / max(job.frames_closed, 1):.2f} ms/frame")
+    print(f"wrote {len(written['frames'])} file(s) to {args.output}")
+    return 0
+
+
 def run(args) -> int:
     from ..io.writers import write_frames
 
+    if getattr(args, "streaming", False):
+        return run_streaming(args)
     check_output(args)
     rec, job = load_and_run(args, [args.method])
     result = job.results[args.method]

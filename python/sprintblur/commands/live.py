@@ -62,7 +62,7 @@ def register(sub) -> None:
                     "arrives, learns the static scene from the first seconds, finds the runner, cuts 50 ms "
                     "frames, corrects each and writes it to DIR/frames/ as it completes, shows a status line "
                     "and writes DIR/summary.json at the end. --from-file runs the same job over a recording "
-                    "(what live kept gives the same frames).",
+                    "(what live kept gives the same frames; the same as 'sprintblur correct --streaming').",
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="examples:\n"
                "  sprintblur live --sensor 192.168.1.50 -o session1/ --duration 30\n"
@@ -120,23 +120,17 @@ def run(args) -> int:
 
 
 def _from_file(args, cfg) -> int:
-    """The streaming job over a recording, written as ``live`` writes it (DIR/frames/), at once."""
-    from ..io.atomic import output_folder
-    from ..io.writers import FORMATS, write_recording, write_table
+    """The streaming job over a recording, at once: the code of ``sprintblur correct --streaming``
+    (``live.stream.write_lvx_frames``), its frames written to DIR/frames/ as live lays them out."""
     from ..live.receiver import FRAMES_DIR
-    from ..live.stream import run_lvx
+    from ..live.stream import write_lvx_frames
     from ._common import check_input_file
 
     path = check_input_file(args.from_file)
-    job = run_lvx(path, cfg, interval_ns=args.point_interval_ns)
-    if not job.frames:
-        raise ValueError(f"{path}: no runner frames found")
-    with output_folder(args.output, False, [path], kind="live") as tmp:
-        os.makedirs(os.path.join(tmp, FRAMES_DIR))
-        for f in job.frames:
-            write_recording(os.path.join(tmp, FRAMES_DIR, f"frame_{f.index:05d}{FORMATS[args.format]}"),
-                            {"points": f.points}, format=args.format)
-        write_table(os.path.join(tmp, FRAMES_DIR, "frames"), job.parameters(),
-                    extra={"method": cfg.method, "format": args.format, "source": path})
+    out = os.fspath(args.output)
+    if os.path.exists(out) and (not os.path.isdir(out) or os.listdir(out)):
+        raise ValueError(f"{out} exists and is not an empty folder")
+    job, _ = write_lvx_frames(path, os.path.join(out, FRAMES_DIR), cfg, format=args.format,
+                              interval_ns=args.point_interval_ns)
     print(f"{len(job.frames)} frames from {path} to {args.output}")
     return 0

@@ -101,6 +101,10 @@ class StreamFrame:
     def n_out(self) -> int:
         return int(self.points.shape[0])
 
+    def __array__(self, dtype=None, copy=None):
+        """The corrected points (so ``io.writers.write_frames`` takes a StreamFrame as a frame)."""
+        return np.asarray(self.points, dtype=dtype)
+
 
 def _keys(points: np.ndarray, size: float):
     cells = np.floor(points / size)
@@ -511,3 +515,35 @@ def run_lvx(path, config: Optional[StreamConfig] = None, on_frame=None, interval
         job.add_packets(block, step, [0.0] * len(block))
     job.finish()
     return job
+
+
+def lvx_mounting(path):
+    """The mounting an LVX v1.1 file stores (its extrinsics, when enabled), else None; a clear
+    ValueError for anything that is not an LVX v1.1 recording."""
+    from ..io.lvx_reader import index_lvx
+
+    try:
+        index = index_lvx(path, allow_truncated=True)
+    except ValueError as e:
+        raise ValueError(f"{path}: the streaming job takes an LVX v1.1 recording (what 'sprintblur live' "
+                         f"keeps): {e}") from None
+    if index.generation != 1:
+        raise ValueError(f"{path}: the streaming job takes an LVX v1.1 recording (what 'sprintblur live' keeps), "
+                         f"not LVX{'2' if index.generation == 2 else ' v0'}")
+    return Mounting.from_device(index.devices[0]) if index.devices else None
+
+
+def write_lvx_frames(path, out, config: Optional[StreamConfig] = None, *, format=None, one_file=False,
+                     overwrite=False, interval_ns: Optional[int] = None):
+    """The streaming job over an LVX v1.1 recording, its frames and per-frame parameters written by
+    ``io.writers.write_frames`` (what ``sprintblur correct --streaming`` and ``live --from-file``
+    do). Returns (job, what write_frames returned)."""
+    from ..io.writers import write_frames
+
+    lvx_mounting(path)
+    job = run_lvx(path, config, interval_ns=interval_ns)
+    if not job.frames:
+        raise ValueError(f"{path}: no runner frames found")
+    written = write_frames(out, job.frames, format=format, one_file=one_file, parameters=job.parameters(),
+                           overwrite=overwrite, protect=[path])
+    return job, written
