@@ -100,6 +100,7 @@ class LiveOptions:
     device: DeviceInfo = field(default_factory=DeviceInfo)
     status: object = None                         # a stream for the status line (None: stderr)
     status_every: float = 1.0
+    drain_every: float = 0.01                     # hand packets to the job at most this often (s)
 
 
 class LiveSession:
@@ -184,14 +185,18 @@ class LiveSession:
                 client.sampling(True)
             end = t_start + opt.duration
             next_status = t_start + opt.status_every
+            last_drain = -math.inf
             while True:
                 now = time.monotonic()
                 if now >= end:
                     break
                 if opt.idle_stop is not None and self.last_packet is not None and now - self.last_packet > opt.idle_stop:
                     break
-                if self.queue:
+                # Packets go to the job in bulk (a frame closes only once a packet 10 ms past its end
+                # is in, so draining more often gains nothing and costs numpy calls per packet).
+                if self.queue and now - last_drain >= opt.drain_every:
                     self._drain(job)
+                    last_drain = now
                 else:
                     time.sleep(0.002)
                 if now >= next_status:

@@ -40,7 +40,8 @@ from ..config import METHODS, ChainConfig
 from ..extraction import ExtractionConfig
 from ..frames import Frame
 from ..head import head_track, lateral_vertical_thresholds
-from ..motion import centroid_track, fit_displacement_curve, frame_displacement, radius_per_frame
+from ..motion import (DisplacementCurve, centroid_track, fit_displacement_curve, frame_displacement,
+                      radius_per_frame)
 from ..mounting import Mounting
 from ..pipeline import DESKEW_METHODS, process_frames
 
@@ -133,6 +134,99 @@ def _contains(sorted_keys, keys):
     return sorted_keys[pos] == keys
 
 
+def _sprint_terms(t, frame_duration, v_max, tau, t_start):
+    """Displacement per frame of the sprint model at t and its Jacobian (v_max, tau, t_start)."""
+    half = 0.5 * frame_duration
+    out = np.zeros(t.shape)
+    jac = np.zeros(t.shape + (3,))
+    for sign, tt in ((1.0, t + half), (-1.0, t - half)):
+        s = np.maximum(tt - t_start, 0.0)
+        e = np.exp(-s / tau)
+        one = -np.expm1(-s / tau)                     # 1 - e, exact near 0
+        dist = s - tau * one
+        out += sign * v_max * dist
+        jac[:, 0] += sign * dist
+        jac[:, 1] += sign * -v_max * (one - (s / tau) * e)
+        jac[:, 2] += sign * np.where(s > 0, -v_max * one, 0.0)
+    return out, jac
+
+
+def _refine(t, d, frame_duration, p, lower, upper, max_iter=60):
+    """Levenberg-Marquardt steps kept inside the bounds, from ``p``; None where it does not settle."""
+    r, jac = _sprint_terms(t, frame_duration, *p)
+    r = r - d
+    cost, lam = float(r @ r), 1e-3
+    for _ in range(max_iter):
+        a, g = jac.T @ jac, jac.T @ r
+        while True:
+            # A parameter on a bound that the gradient pushes outwards stays there (active set).
+            free = ~(((p <= lower) & (g > 0)) | ((p >= upper) & (g < 0)))
+            step = np.zeros(3)
+            af = a[np.ix_(free, free)]
+            try:
+                step[free] = np.linalg.solve(af + lam * np.diag(np.diag(af) + 1e-12), -g[free])
+            except np.linalg.LinAlgError:
+                return None
+            pn = np.clip(p + step, lower, upper)
+            rn, jn = _sprint_terms(t, frame_duration, *pn)
+            rn = rn - d
+            cn = float(rn @ rn)
+            if np.isfinite(cn) and cn <= cost:
+                break
+            lam *= 10.0
+            if lam > 1e10:                   # no step lowers the cost: a minimum
+                return p
+        # least_squares' default tolerances (ftol, xtol 1e-8)
+        done = cost - cn < 1e-8 * cost or np.linalg.norm(pn - p) < 1e-8 * (1e-8 + np.linalg.norm(p))
+        p, r, jac, cost, lam = pn, rn, jn, cn, max(lam * 0.3, 1e-12)
+        if done:
+            return p
+    return None
+
+
+def fit_sprint_curve(t, d, frame_duration, start=None) -> DisplacementCurve:
+    """The sprint displacement curve of ``motion.fit_displacement_curve`` (the same model, bounds
+    and start guess), fitted with the model's analytic Jacobian and, given ``start`` (the last
+    window's parameters), started from there: a window moved on by one frame converges in a few
+    steps. Raises ValueError where it cannot be fitted."""
+    from scipy.optimize import least_squares  # here: SciPy's optimiser costs ~1 s to import
+
+    t = np.asarray(t, dtype=np.float64)
+    d = np.asarray(d, dtype=np.float64)
+    ok = np.isfinite(t) & np.isfinite(d)
+    t, d = t[ok], d[ok]
+    if t.size < 3:
+        raise ValueError(f"the sprint curve has 3 parameters and needs at least 3 samples, got {t.size}")
+    top = float(np.percentile(d, 95)) / frame_duration
+    span = float(t.max() - t.min())
+    lower = np.array([0.0, 0.05, float(t.min()) - max(span, 1.0)])
+    upper = np.array([max(4.0 * top, 1.0), 20.0, float(t.max())])
+    cold = np.array([max(top, 0.1), 1.2, float(t.min()) - 0.05])
+    def cost(p):
+        return float(np.sum((_sprint_terms(t, frame_duration, *p)[0] - d) ** 2))
+
+    x = None
+    if start is not None:
+        x = _refine(t, d, frame_duration, np.clip(np.asarray(start, float), lower, upper), lower, upper)
+        if x is not None and ((x <= lower) | (x >= upper)).any():
+            # On a bound the cost may have another minimum: the cold guess must reach the same one.
+            y = _refine(t, d, frame_duration, np.clip(cold, lower, upper), lower, upper)
+            if y is None or np.abs(y - x).max() > 1e-6 * (1 + np.abs(x).max()):
+                x = None
+    if x is None:
+        res = least_squares(lambda p: _sprint_terms(t, frame_duration, *p)[0] - d,
+                            np.clip(cold, lower + 1e-9, upper - 1e-9),
+                            jac=lambda p: _sprint_terms(t, frame_duration, *p)[1], bounds=(lower, upper),
+                            method="trf", max_nfev=2000)
+        if not res.success:
+            raise ValueError("the sprint curve did not fit the displacement samples")
+        x = res.x
+    v, tau, ts = (float(a) for a in x)
+    resid = d - _sprint_terms(t, frame_duration, v, tau, ts)[0]
+    return DisplacementCurve("sprint", {"v_max": v, "tau": tau, "t_start": ts}, frame_duration,
+                             float(np.sqrt(np.mean(resid ** 2))), (float(t.min()), float(t.max())))
+
+
 class BackgroundModel:
     """Static scene from occupancy over time windows, learnt once from the first seconds.
 
@@ -163,9 +257,15 @@ class BackgroundModel:
     def mask(self, points_track, points_sensor) -> np.ndarray:
         keys, ok = _keys(points_track, self.voxel_size)
         out = ok & _contains(self.static, keys)
-        for shift in (0, -1, 1):
-            keys, ok = self._view_keys(points_sensor, shift)
-            out |= ok & _contains(self.static_view, keys)
+        rest = np.flatnonzero(~out)                 # the view grid only for what the voxels left
+        if rest.size and self.static_view.size:
+            keys, ok = self._view_keys(points_sensor[rest])
+            # The range cell is the key's lowest field, kept a cell off the edges: key +- 1 is the
+            # neighbouring range bin.
+            hit = np.zeros(rest.size, bool)
+            for shift in (0, -1, 1):
+                hit |= _contains(self.static_view, keys + shift)
+            out[rest[ok & hit]] = True
         return out
 
 
@@ -204,6 +304,8 @@ class StreamJob:
         self._t0_ns = None               # ns of the first packet ever: times are seconds from it
         self._clock_offset = math.inf    # min(wall - sensor) over packets: sensor time -> wall time
         self._reset_track()
+        if self.cfg.chain.curve == "sprint" or self.cfg.method in DESKEW_METHODS:
+            import scipy.optimize  # noqa: F401  (about 1 s: paid here, not at the first runner frame)
 
     # ------------------------------------------------------------------ input
     def add_packet(self, packet, interval_ns: int, wall: Optional[float] = None) -> None:
@@ -360,6 +462,7 @@ class StreamJob:
         self._window: list = []          # Frame objects of the runner, cleaned by SOR
         self._pending: list = []         # runner frames not yet emitted
         self._last_centroid = None
+        self._curve_start = None         # the last window's sprint-curve parameters
 
     def _runner(self, pts, sensor, t_ref):
         if not self.cfg.extract:
@@ -404,11 +507,16 @@ class StreamJob:
         disp = frame_displacement(cen, t_ref)
         comp = disp.component(cfg.displacement_component)
         try:
-            with warnings.catch_warnings():      # a short window often leaves the covariance unknown
-                warnings.simplefilter("ignore")
-                curve = fit_displacement_curve(disp.t, comp, cfg.curve, cfg.frame_duration, cfg.poly_degree)
+            if cfg.curve == "sprint":
+                curve = fit_sprint_curve(disp.t, comp, cfg.frame_duration, self._curve_start)
+                self._curve_start = [curve.params[k] for k in ("v_max", "tau", "t_start")]
+            else:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    curve = fit_displacement_curve(disp.t, comp, cfg.curve, cfg.frame_duration, cfg.poly_degree)
             r_t = radius_per_frame(curve, t_ref, cfg.r_scale, cfg.r_min)
         except ValueError:
+            self._curve_start = None
             self.chain_fallbacks += 1
             r_t = np.full(len(cleaned), max(cfg.r_scale * float(np.median(comp)), cfg.r_min))
         head = head_track(cleaned, cen, cfg.head_min_height, cfg.head_radius)
