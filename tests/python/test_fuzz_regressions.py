@@ -17,6 +17,8 @@ WHAT = {
                                  "process allocating 59 GB",
     "cli_laz_chunk_table.laz": "the same through `sprintblur info`: 35 GB allocation, process aborted",
     "npz_empty_member_name.npz": "a zip member with an empty name: IndexError in zipfile's is_dir",
+    "bag_msgdef_constant.bag": "a ROS 1 bag whose message definition holds a damaged constant: rosbags "
+                               "compiles it into Python code that raises SyntaxError",
     "laz_layer_sizes.laz": "a layered (LAS 1.4) LAZ chunk announcing 2.8e8 points and 21 GB of layers: "
                            "2.1 GB allocated by the LAZ backend before it failed",
 }

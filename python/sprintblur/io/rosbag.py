@@ -83,9 +83,12 @@ def _bag_errors():
     from rosbags.rosbag2 import ReaderError as Reader2Error
     from rosbags.serde import SerdeError
 
+    # SyntaxError and NameError: rosbags compiles the bag's own message definitions into Python
+    # code, and a damaged constant (``int32 A=1e9999``) makes code that does not compile or run.
     errs = [AnyReaderError, Reader1Error, Reader2Error, SerdeError, sqlite3.Error, struct.error, KeyError,
             IndexError, UnicodeDecodeError, EOFError, OSError, OverflowError, ValueError, TypeError,
-            AttributeError, RuntimeError, AssertionError, NotImplementedError, MemoryError]
+            AttributeError, RuntimeError, AssertionError, NotImplementedError, MemoryError, SyntaxError,
+            NameError]
     try:
         import apsw   # the SQLite binding rosbags' ROS 2 storage uses
         errs.append(apsw.Error)
