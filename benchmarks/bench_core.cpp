@@ -1,9 +1,12 @@
-// sprintblur_bench: medians of repeated runs on runner-like clouds of 1k..100k points.
-// Times the kd-tree build, SOR (ours and PCL's on the same float cloud), and the proposed and
-// previous corrections; prints ratios against the baselines measured in the same process.
+// sprintblur_bench: medians of repeated runs on runner-like clouds of 1k..100k points, in
+// thread CPU time (the machine may be shared), the candidates interleaved round by round.
+// Times SOR (the uniform grid, the kd-tree it replaced, PCL's on the same float cloud), the
+// proposed and previous corrections (grid and kd-tree), SOR + proposed as the chain runs them,
+// and Euclidean clustering (grid and kd-tree); prints ratios against those baselines.
 //   usage: sprintblur_bench [--repeats N] [--sizes 1000,2000,...] [--r 0.4 --yt 0.05 --zt 0.05]
 #include <algorithm>
 #include <chrono>
+#include <ctime>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -16,12 +19,18 @@
 #include <pcl/point_types.h>
 
 #include "runner_cloud.hpp"
+#include "sprintblur/clustering.hpp"
 #include "sprintblur/correction.hpp"
 #include "sprintblur/neighbor_index.hpp"
 #include "sprintblur/outlier_removal.hpp"
 
 using namespace sprintblur;
-using Clock = std::chrono::steady_clock;
+
+static double cpu_ms() {
+  timespec ts;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return 1e3 * static_cast<double>(ts.tv_sec) + 1e-6 * static_cast<double>(ts.tv_nsec);
+}
 
 static double median(std::vector<double> t) {
   std::nth_element(t.begin(), t.begin() + t.size() / 2, t.end());
@@ -29,15 +38,15 @@ static double median(std::vector<double> t) {
 }
 
 // Runs the candidates in turn, round after round, so that a busy machine slows them alike
-// and their ratios stay meaningful. Returns each one's median in ms.
+// and their ratios stay meaningful. Returns each one's median in ms of CPU time.
 static std::vector<double> median_ms(int repeats, const std::vector<std::function<void()>>& fns) {
   std::vector<std::vector<double>> times(fns.size());
   for (auto& fn : fns) fn();  // warm-up
   for (int i = 0; i < repeats; ++i)
     for (std::size_t f = 0; f < fns.size(); ++f) {
-      auto a = Clock::now();
+      const double a = cpu_ms();
       fns[f]();
-      times[f].push_back(std::chrono::duration<double, std::milli>(Clock::now() - a).count());
+      times[f].push_back(cpu_ms() - a);
     }
   std::vector<double> out;
   for (auto& t : times) out.push_back(median(t));
@@ -74,9 +83,11 @@ int main(int argc, char** argv) {
       return 2;
     }
   }
-  std::printf("single thread, median of %d runs, r_t = %.3f m, y_t = %.3f m, z_t = %.3f m\n", repeats, r, yt, zt);
-  std::printf("%8s %9s %9s %9s %7s %10s %10s %9s %12s %10s\n", "points", "build", "sor", "pcl_sor",
-              "pcl/us", "proposed", "previous", "prev/prop", "sor+prop", "us/point");
+  std::printf("single thread, median of %d interleaved runs (CPU time), r_t = %.3f m, y_t = %.3f m, z_t = %.3f m\n",
+              repeats, r, yt, zt);
+  std::printf("%8s | %8s %8s %8s %6s %6s | %8s %8s %6s | %8s %8s %6s | %8s %8s %6s | %8s %8s %6s\n", "points",
+              "sor", "sor_kd", "pcl_sor", "kd/us", "pcl/us", "proposed", "prop_kd", "kd/us", "previous", "prev_kd",
+              "kd/us", "sor+prop", "chain_kd", "kd/us", "cluster", "clus_kd", "kd/us");
   double per_point_2k = 0, per_point_100k = 0;
   for (std::size_t n : sizes) {
     std::vector<double> cloud = bench::runner_cloud(n, 42);
@@ -87,14 +98,24 @@ int main(int argc, char** argv) {
     for (std::size_t i = 0; i < n; ++i) (*pc)[i] = pcl::PointXYZ(cloud[3 * i], cloud[3 * i + 1], cloud[3 * i + 2]);
     std::vector<double> out(cloud.size());
     const int reps = n >= 100000 ? std::max(3, repeats / 4) : repeats;
-
     const double inf = std::numeric_limits<double>::infinity();
+    // The chain's per-frame work: SOR, then the correction on the inliers.
+    auto chain = [&](bool grid) {
+      SorResult s = grid ? statistical_outlier_removal(view, 10, 2.0, SorDefinition::Pcl, 1)
+                         : statistical_outlier_removal(NeighborIndex(view), 10, 2.0, SorDefinition::Pcl, 1);
+      std::vector<double> kept;
+      kept.reserve(cloud.size());
+      for (std::size_t i = 0; i < n; ++i)
+        if (s.keep[i]) kept.insert(kept.end(), cloud.begin() + 3 * i, cloud.begin() + 3 * i + 3);
+      const CloudView inliers{kept.data(), kept.size() / 3};
+      if (grid)
+        constrained_centroid(inliers, {r, yt, zt}, out.data(), nullptr, 1);
+      else
+        constrained_centroid_kdtree(inliers, {r, yt, zt}, out.data(), nullptr, 1);
+    };
     const std::vector<double> t = median_ms(reps, {
-        [&] { NeighborIndex index(view); },
-        [&] {
-          NeighborIndex index(view);
-          statistical_outlier_removal(index, 10, 2.0, SorDefinition::Pcl, 1);
-        },
+        [&] { statistical_outlier_removal(view, 10, 2.0, SorDefinition::Pcl, 1); },
+        [&] { statistical_outlier_removal(NeighborIndex(view), 10, 2.0, SorDefinition::Pcl, 1); },
         [&] {
           pcl::StatisticalOutlierRemoval<pcl::PointXYZ> f;
           f.setInputCloud(pc);
@@ -104,25 +125,23 @@ int main(int argc, char** argv) {
           f.filter(kept);
         },
         [&] { constrained_centroid(view, {r, yt, zt}, out.data(), nullptr, 1); },
+        [&] { constrained_centroid_kdtree(view, {r, yt, zt}, out.data(), nullptr, 1); },
         [&] { constrained_centroid(view, {r, inf, inf}, out.data(), nullptr, 1); },
-        // The chain's per-frame work: SOR, then the correction on the inliers.
-        [&] {
-          NeighborIndex index(view);
-          SorResult s = statistical_outlier_removal(index, 10, 2.0, SorDefinition::Pcl, 1);
-          std::vector<double> kept;
-          kept.reserve(cloud.size());
-          for (std::size_t i = 0; i < n; ++i)
-            if (s.keep[i]) kept.insert(kept.end(), cloud.begin() + 3 * i, cloud.begin() + 3 * i + 3);
-          constrained_centroid(CloudView{kept.data(), kept.size() / 3}, {r, yt, zt}, out.data(), nullptr, 1);
-        }});
-    const double build = t[0], sor = t[1], pcl_sor = t[2], proposed = t[3], previous = t[4], chain = t[5];
-    const double us_per_point = 1e3 * chain / static_cast<double>(n);
+        [&] { constrained_centroid_kdtree(view, {r, inf, inf}, out.data(), nullptr, 1); },
+        [&] { chain(true); },
+        [&] { chain(false); },
+        [&] { euclidean_clusters(view, 0.25, 3); },
+        [&] { euclidean_clusters_kdtree(view, 0.25, 3); }});
+    const double us_per_point = 1e3 * t[7] / static_cast<double>(n);
     if (n == 2000) per_point_2k = us_per_point;
     if (n == 100000) per_point_100k = us_per_point;
-    std::printf("%8zu %9.3f %9.3f %9.3f %7.2f %10.3f %10.3f %9.2f %12.3f %10.3f\n", n, build, sor, pcl_sor,
-                pcl_sor / sor, proposed, previous, previous / proposed, chain, us_per_point);
+    std::printf("%8zu | %8.3f %8.3f %8.3f %6.2f %6.2f | %8.3f %8.3f %6.2f | %8.3f %8.3f %6.2f | %8.3f %8.3f %6.2f | %8.3f %8.3f %6.2f\n",
+                n, t[0], t[1], t[2], t[1] / t[0], t[2] / t[0], t[3], t[4], t[4] / t[3], t[5], t[6], t[6] / t[5], t[7],
+                t[8], t[8] / t[7], t[9], t[10], t[10] / t[9]);
   }
-  std::printf("times in ms; pcl/us = PCL SOR time / our SOR time; prev/prop = previous / proposed\n");
+  std::printf("times in ms; kd/us = the kd-tree path's time / ours (the grid), pcl/us = "
+              "pcl::StatisticalOutlierRemoval's / ours; chain = SOR (k 10, ratio 2) + proposed on the inliers; "
+              "cluster = Euclidean clusters at 0.25 m\n");
   if (per_point_2k > 0 && per_point_100k > 0)
     std::printf("per-point cost of SOR+proposed, 100k vs 2k points: %.2fx\n", per_point_100k / per_point_2k);
   return 0;

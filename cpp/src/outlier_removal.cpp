@@ -33,10 +33,25 @@ void mean_knn_distances(const NeighborIndex& index, std::size_t neighbours, bool
   });
 }
 
-// A grid for k-nearest queries: cells holding about `per_cell` points each on average over the
-// occupied cells. Starts from the bounding box's volume per point and corrects for a surface
-// (occupancy ~ cell edge squared), which is what a LiDAR frame is.
-UniformGrid knn_grid(CloudView cloud, double per_cell) {
+// The mean number of points in the 3x3x3 cells around a point.
+double mean_candidates(const UniformGrid& grid) {
+  double total = 0.0;
+  for (const UniformGrid::Cell& cell : grid.cells()) {
+    std::size_t m = 0;
+    for (std::int64_t dz = -1; dz <= 1; ++dz)
+      for (std::int64_t dy = -1; dy <= 1; ++dy) {
+        const auto r = grid.row(cell.c[0] - 1, cell.c[0] + 1, cell.c[1] + dy, cell.c[2] + dz);
+        m += r.second - r.first;
+      }
+    total += static_cast<double>(m) * static_cast<double>(cell.end - cell.begin);
+  }
+  return total / static_cast<double>(grid.size());
+}
+
+// A grid for k-nearest queries: cubic cells sized so that the 3x3x3 cells around a point hold
+// about `target` points. Starts from the bounding box's volume per point and corrects for a
+// surface (the count grows as the edge squared), which is what a LiDAR frame is.
+UniformGrid knn_grid(CloudView cloud, double target) {
   const std::size_t n = cloud.size;
   double lo[3], hi[3];
   for (int a = 0; a < 3; ++a) lo[a] = hi[a] = cloud.coord(0, a);
@@ -53,7 +68,7 @@ UniformGrid knn_grid(CloudView cloud, double per_cell) {
   }
   double volume = 1.0;
   for (int a = 0; a < 3; ++a) volume *= std::max(hi[a] - lo[a], 1e-3 * extent);
-  double edge = std::cbrt(volume / static_cast<double>(n) * per_cell);
+  double edge = std::cbrt(volume / static_cast<double>(n) * target / 27.0);
   for (int round = 0;; ++round) {
     const double reach[3] = {edge, edge, edge};
     UniformGrid grid(cloud, reach);
@@ -62,22 +77,28 @@ UniformGrid knn_grid(CloudView cloud, double per_cell) {
       edge *= 4.0;
       continue;
     }
-    const double occupancy = static_cast<double>(n) / static_cast<double>(grid.cells().size());
-    const double ratio = per_cell / occupancy;
-    if (round >= 3 || (ratio > 0.6 && ratio < 1.6)) return grid;
+    const double ratio = target / mean_candidates(grid);
+    if (round >= 3 || (ratio > 0.7 && ratio < 1.4)) return grid;
     edge *= std::min(4.0, std::max(0.25, std::sqrt(ratio)));
   }
 }
 
-// The k nearest of every point from the cells around it: the candidates of the 3x3x3 cells around
-// a cell gathered once for all of its points, the distances computed in one pass, the best kept
-// in a sorted array. A point's result is certain when its k-th distance does not exceed its
-// distance to the outside of the cells scanned; otherwise its cells are widened until it is.
+// The k nearest of every point from the cells around it, batched by cell: the runs of positions
+// of the 3x3x3 cells around a cell are found once for all of its points. For a point, every
+// distance to those candidates is computed in one pass; the candidates closer than the point's
+// clearance (its distance to the outside of the 3x3x3 cells, a hair on the safe side of every
+// rounding) are kept without a branch, first only those within a guess from the previous point
+// (cheaper to pick from) if k of them are; when at least k are kept, the k nearest of the whole
+// cloud are among them and are picked by insertion into a sorted array. Otherwise (a sparse
+// neighbourhood) the point's cells are widened until its k-th distance is within the clearance.
+// The k smallest distances are then the kd-tree's, bit for bit.
 // Returns false when no grid can be built (the caller uses the kd-tree).
 bool grid_mean_knn_distances(CloudView cloud, std::size_t neighbours, bool skip_self, std::size_t divisor,
                              int threads, std::vector<double>& out) {
   const std::size_t n = cloud.size;
-  const UniformGrid grid = knn_grid(cloud, static_cast<double>(neighbours));
+  // Cells with about 16 k points in the 3x3x3 around each point: large enough that almost every
+  // point's k nearest lie within its clearance (measured on runner frames: 12-16 k is fastest).
+  const UniformGrid grid = knn_grid(cloud, 16.0 * static_cast<double>(neighbours));
   if (!grid.usable()) return false;
   out.assign(n, 0.0);
   const double* X = grid.x();
@@ -85,48 +106,69 @@ bool grid_mean_knn_distances(CloudView cloud, std::size_t neighbours, bool skip_
   const double* Z = grid.z();
   const std::vector<std::uint32_t>& order = grid.order();
   const std::vector<UniformGrid::Cell>& cells = grid.cells();
-  const double slack = 1e-12 * grid.extent();
+  const double inf = std::numeric_limits<double>::infinity();
+  // A guess for the next point's squared k-th distance: 1.5 times the last one.
+  const double guess_factor = 1.5;
+  double margin[3];
+  for (int a = 0; a < 3; ++a) margin[a] = 1e-9 * grid.cell_size(a) + 1e-12 * grid.extent();
+  const double margin_max = std::max(margin[0], std::max(margin[1], margin[2]));
   parallel_for(cells.size(), n >= 4096 ? threads : 1, 64, [&](std::size_t begin, std::size_t end) {
-    std::vector<double> cx, cy, cz, d2;
-    std::vector<double> best(neighbours);
-    // Candidates of the (2R + 1)^3 cells around `cell`.
-    auto gather = [&](const UniformGrid::Cell& cell, std::int64_t R) {
-      cx.clear();
-      cy.clear();
-      cz.clear();
+    std::vector<double> best(neighbours), d2, near;
+    std::vector<std::pair<std::uint32_t, std::uint32_t>> runs, wide;
+    auto gather = [&](const UniformGrid::Cell& cell, std::int64_t R,
+                      std::vector<std::pair<std::uint32_t, std::uint32_t>>& into) {
+      into.clear();
+      std::size_t m = 0;
       for (std::int64_t dz = -R; dz <= R; ++dz)
         for (std::int64_t dy = -R; dy <= R; ++dy) {
           const auto r = grid.row(cell.c[0] - R, cell.c[0] + R, cell.c[1] + dy, cell.c[2] + dz);
-          cx.insert(cx.end(), X + r.first, X + r.second);
-          cy.insert(cy.end(), Y + r.first, Y + r.second);
-          cz.insert(cz.end(), Z + r.first, Z + r.second);
+          if (r.first < r.second) {
+            into.push_back(r);
+            m += r.second - r.first;
+          }
         }
-      d2.resize(cx.size());
+      if (d2.size() < m) {
+        d2.resize(m);
+        near.resize(m);
+      }
+      return m;
     };
-    // The smallest distance from q to a point outside the block of cells, less a margin for
-    // rounding; inf where the block reaches past the grid on every side.
+    // The distance from q to the outside of the (2R + 1)^3 cells around its own, less a margin
+    // for rounding; inf where those cells reach past the grid on every side.
     auto clearance = [&](const UniformGrid::Cell& cell, std::int64_t R, const double* q) {
-      double gap = std::numeric_limits<double>::infinity();
+      double gap = inf;
       for (int a = 0; a < 3; ++a) {
         const double c = grid.cell_size(a), t = q[a] - grid.origin(a);
         if (cell.c[a] - R > 0) gap = std::min(gap, t - static_cast<double>(cell.c[a] - R) * c);
         if (cell.c[a] + R < grid.dim(a) - 1) gap = std::min(gap, static_cast<double>(cell.c[a] + R + 1) * c - t);
       }
-      if (std::isinf(gap)) return gap;
-      return gap * (1.0 - 1e-9) - slack;
+      if (gap == inf) return gap;
+      return std::max(0.0, gap * (1.0 - 1e-9) - margin_max);
     };
-    // The k smallest of d2, sorted; returns how many (fewer only when there are fewer candidates).
-    auto select = [&](const double* q) {
+    // The distances from q to the candidates, into d2; the count of them.
+    auto distances = [&](const double* q, const std::vector<std::pair<std::uint32_t, std::uint32_t>>& from) {
       const double qx = q[0], qy = q[1], qz = q[2];
-      const std::size_t m = cx.size();
-      for (std::size_t j = 0; j < m; ++j) {
-        const double dx = cx[j] - qx, dy = cy[j] - qy, dz = cz[j] - qz;
-        d2[j] = dx * dx + dy * dy + dz * dz;
+      std::size_t m = 0;
+      for (const auto& run : from) {
+        const double* xs = X + run.first;
+        const double* ys = Y + run.first;
+        const double* zs = Z + run.first;
+        double* o = d2.data() + m;
+        const std::uint32_t len = run.second - run.first;
+        for (std::uint32_t j = 0; j < len; ++j) {
+          const double dx = xs[j] - qx, dy = ys[j] - qy, dz = zs[j] - qz;
+          o[j] = dx * dx + dy * dy + dz * dz;
+        }
+        m += len;
       }
+      return m;
+    };
+    // The k smallest of v[0, m), sorted, into best; returns how many.
+    auto select = [&](const double* v, std::size_t m) {
       std::size_t count = 0;
-      double worst = std::numeric_limits<double>::infinity();
+      double worst = inf;
       for (std::size_t j = 0; j < m; ++j) {
-        const double d = d2[j];
+        const double d = v[j];
         if (!(d < worst)) continue;
         std::size_t pos = count < neighbours ? count++ : neighbours - 1;
         while (pos > 0 && best[pos - 1] > d) {
@@ -138,21 +180,43 @@ bool grid_mean_knn_distances(CloudView cloud, std::size_t neighbours, bool skip_
       }
       return count;
     };
+    double guess = inf;  // carried along: consecutive cells are neighbours along x
     for (std::size_t c = begin; c < end; ++c) {
       const UniformGrid::Cell& cell = cells[c];
-      bool widened = true;
+      gather(cell, 1, runs);
       for (std::uint32_t p = cell.begin; p < cell.end; ++p) {
-        if (widened) gather(cell, 1);
-        widened = false;
         const double q[3] = {X[p], Y[p], Z[p]};
-        std::size_t found = select(q);
-        for (std::int64_t R = 1;; ++R) {
-          const double gap = clearance(cell, R, q);
-          if (std::isinf(gap) || (found == neighbours && gap > 0.0 && best[neighbours - 1] <= gap * gap)) break;
-          gather(cell, R + 1);  // for this point only
-          widened = true;
-          found = select(q);
+        const std::size_t m = distances(q, runs);
+        const double clear = clearance(cell, 1, q);
+        std::size_t found = 0;
+        if (clear == inf) {
+          found = select(d2.data(), m);
+        } else {
+          // First within a guess from the last point of the cell (nearby, so a similar k-th
+          // distance), then within the clearance itself.
+          const double certain = clear * clear;
+          std::size_t kept = 0;
+          for (double limit : {std::min(certain, guess), certain}) {
+            kept = 0;
+            for (std::size_t j = 0; j < m; ++j) {
+              near[kept] = d2[j];
+              kept += d2[j] <= limit ? 1 : 0;
+            }
+            if (kept >= neighbours || limit == certain) break;
+          }
+          if (kept >= neighbours) {
+            found = select(near.data(), kept);
+          } else {
+            for (std::int64_t R = 2;; ++R) {
+              const std::size_t mw = gather(cell, R, wide);
+              distances(q, wide);
+              found = select(d2.data(), mw);
+              const double gap = clearance(cell, R, q);
+              if (gap == inf || (found == neighbours && best[neighbours - 1] <= gap * gap)) break;
+            }
+          }
         }
+        if (found == neighbours) guess = guess_factor * best[neighbours - 1];
         double sum = 0.0;
         for (std::size_t j = skip_self ? 1 : 0; j < found; ++j) sum += std::sqrt(best[j]);
         out[order[p]] = sum / static_cast<double>(divisor);

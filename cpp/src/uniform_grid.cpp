@@ -38,18 +38,16 @@ UniformGrid::UniformGrid(CloudView cloud, const double reach[3]) : n_(cloud.size
   usable_ = true;
   if (n_ == 0) return;
 
-  const std::uint64_t total =
-      static_cast<std::uint64_t>(dims_[0]) * static_cast<std::uint64_t>(dims_[1]) * static_cast<std::uint64_t>(dims_[2]);
+  const std::uint64_t rows = static_cast<std::uint64_t>(dims_[1]) * static_cast<std::uint64_t>(dims_[2]);
   std::vector<std::uint64_t> key_of(n_);
-  for (std::size_t i = 0; i < n_; ++i)
-    key_of[i] = key(cell_of(cloud.coord(i, 0), 0), cell_of(cloud.coord(i, 1), 1), cell_of(cloud.coord(i, 2), 2));
+  for (std::size_t i = 0; i < n_; ++i) key_of[i] = row_key(cell_of(cloud.coord(i, 1), 1), cell_of(cloud.coord(i, 2), 2));
   order_.resize(n_);
-  dense_ = total <= 4 * static_cast<std::uint64_t>(n_) + 4096;
+  dense_ = rows <= 4 * static_cast<std::uint64_t>(n_) + 4096;
   if (dense_) {
-    // Counting sort (stable: points of one cell keep their index order).
-    start_.assign(static_cast<std::size_t>(total) + 1, 0);
+    // Counting sort by row (stable: index order within a row).
+    start_.assign(static_cast<std::size_t>(rows) + 1, 0);
     for (std::size_t i = 0; i < n_; ++i) ++start_[key_of[i] + 1];
-    for (std::size_t c = 1; c <= total; ++c) start_[c] += start_[c - 1];
+    for (std::size_t r = 1; r <= rows; ++r) start_[r] += start_[r - 1];
     std::vector<std::uint32_t> fill(start_.begin(), start_.end() - 1);
     for (std::size_t i = 0; i < n_; ++i) order_[fill[key_of[i]]++] = static_cast<std::uint32_t>(i);
   } else {
@@ -57,30 +55,48 @@ UniformGrid::UniformGrid(CloudView cloud, const double reach[3]) : n_(cloud.size
     for (std::size_t i = 0; i < n_; ++i) sorted[i] = {key_of[i], static_cast<std::uint32_t>(i)};
     std::sort(sorted.begin(), sorted.end());
     for (std::size_t p = 0; p < n_; ++p) order_[p] = sorted[p].second;
+    for (std::size_t p = 0; p < n_; ++p)
+      if (p == 0 || sorted[p].first != sorted[p - 1].first) {
+        keys_.push_back(sorted[p].first);
+        start_.push_back(static_cast<std::uint32_t>(p));
+      }
+    start_.push_back(static_cast<std::uint32_t>(n_));
+  }
+  // Within each row: by x, then by index (a deterministic order for ties).
+  auto by_x = [&](std::uint32_t u, std::uint32_t v) {
+    const double xu = cloud.coord(u, 0), xv = cloud.coord(v, 0);
+    return xu < xv || (xu == xv && u < v);
+  };
+  for (std::size_t p = 0; p < n_;) {
+    std::size_t e = p + 1;
+    while (e < n_ && key_of[order_[e]] == key_of[order_[p]]) ++e;
+    if (e - p > 1) std::sort(order_.begin() + static_cast<std::ptrdiff_t>(p), order_.begin() + static_cast<std::ptrdiff_t>(e), by_x);
+    p = e;
   }
   x_.resize(n_);
   y_.resize(n_);
   z_.resize(n_);
+  cell_x_.resize(n_);
   for (std::size_t p = 0; p < n_; ++p) {
     const double* q = cloud.point(order_[p]);
     x_[p] = q[0];
     y_[p] = q[1];
     z_[p] = q[2];
+    cell_x_[p] = cell_of(q[0], 0);
   }
-  // The occupied cells, from the runs of equal keys.
-  const std::uint64_t dx = static_cast<std::uint64_t>(dims_[0]), dy = static_cast<std::uint64_t>(dims_[1]);
+  // The occupied cells: runs of one row and one x cell.
+  const std::uint64_t dy = static_cast<std::uint64_t>(dims_[1]);
   for (std::size_t p = 0; p < n_;) {
     const std::uint64_t k = key_of[order_[p]];
     std::size_t e = p + 1;
-    while (e < n_ && key_of[order_[e]] == k) ++e;
+    while (e < n_ && key_of[order_[e]] == k && cell_x_[e] == cell_x_[p]) ++e;
     Cell cell;
-    cell.c[0] = static_cast<std::int32_t>(k % dx);
-    cell.c[1] = static_cast<std::int32_t>((k / dx) % dy);
-    cell.c[2] = static_cast<std::int32_t>(k / (dx * dy));
+    cell.c[0] = cell_x_[p];
+    cell.c[1] = static_cast<std::int32_t>(k % dy);
+    cell.c[2] = static_cast<std::int32_t>(k / dy);
     cell.begin = static_cast<std::uint32_t>(p);
     cell.end = static_cast<std::uint32_t>(e);
     cells_.push_back(cell);
-    if (!dense_) keys_.push_back(k);
     p = e;
   }
 }
@@ -92,20 +108,25 @@ std::int32_t UniformGrid::cell_of(double v, int axis) const {
   return static_cast<std::int32_t>(t);
 }
 
+std::pair<std::uint32_t, std::uint32_t> UniformGrid::row(std::int64_t y, std::int64_t z) const {
+  if (n_ == 0 || y < 0 || y >= dims_[1] || z < 0 || z >= dims_[2]) return {0, 0};
+  const std::uint64_t k = row_key(y, z);
+  if (dense_) return {start_[k], start_[k + 1]};
+  const auto it = std::lower_bound(keys_.begin(), keys_.end(), k);
+  if (it == keys_.end() || *it != k) return {0, 0};
+  const std::size_t r = static_cast<std::size_t>(it - keys_.begin());
+  return {start_[r], start_[r + 1]};
+}
+
 std::pair<std::uint32_t, std::uint32_t> UniformGrid::row(std::int64_t x_lo, std::int64_t x_hi, std::int64_t y,
                                                         std::int64_t z) const {
-  if (n_ == 0 || y < 0 || y >= dims_[1] || z < 0 || z >= dims_[2]) return {0, 0};
-  x_lo = std::max<std::int64_t>(x_lo, 0);
-  x_hi = std::min<std::int64_t>(x_hi, dims_[0] - 1);
-  if (x_lo > x_hi) return {0, 0};
-  const std::uint64_t a = key(x_lo, y, z), b = key(x_hi, y, z);
-  if (dense_) return {start_[a], start_[b + 1]};
-  const auto first = std::lower_bound(keys_.begin(), keys_.end(), a);
-  const auto last = std::upper_bound(first, keys_.end(), b);
-  const auto pos = [&](std::vector<std::uint64_t>::const_iterator it) {
-    return it == keys_.end() ? static_cast<std::uint32_t>(n_) : cells_[static_cast<std::size_t>(it - keys_.begin())].begin;
-  };
-  return {pos(first), pos(last)};
+  const auto r = row(y, z);
+  if (r.first == r.second || x_lo > x_hi) return {0, 0};
+  const std::int32_t* cx = cell_x_.data();
+  std::uint32_t b = r.first, e = r.second;
+  if (x_lo > cx[b]) b = static_cast<std::uint32_t>(std::lower_bound(cx + b, cx + e, x_lo) - cx);
+  if (x_hi < cx[e - 1]) e = static_cast<std::uint32_t>(std::upper_bound(cx + b, cx + e, x_hi) - cx);
+  return b < e ? std::make_pair(b, e) : std::make_pair(std::uint32_t{0}, std::uint32_t{0});
 }
 
 }  // namespace sprintblur

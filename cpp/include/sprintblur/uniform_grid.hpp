@@ -1,7 +1,8 @@
 #pragma once
-// A uniform grid over a cloud: the points sorted by cell (counting sort when the grid is dense
-// enough, a sort of the occupied cells' keys otherwise), x fastest, so a run of cells along x is
-// one contiguous block of positions, and the coordinates copied in that order, one array per axis.
+// A uniform grid over a cloud: the points sorted by row (the cells of one y and z: counting sort
+// when the rows are few enough for a table, a sort of the occupied rows' keys otherwise), and
+// within a row by x, so a run of cells along x is one contiguous block of positions, sorted by x;
+// the coordinates copied in that order, one array per axis.
 //
 // The grid is built for a per-axis `reach`: two points with |p_a - q_a| <= reach_a on an axis
 // always lie in the same or adjacent cells on that axis (the cells are a hair larger than the
@@ -51,15 +52,15 @@ class UniformGrid {
   // the grid and rows outside it are empty.
   std::pair<std::uint32_t, std::uint32_t> row(std::int64_t x_lo, std::int64_t x_hi, std::int64_t y,
                                               std::int64_t z) const;
+  // Positions of the whole row (y, z), sorted by x; empty outside the grid.
+  std::pair<std::uint32_t, std::uint32_t> row(std::int64_t y, std::int64_t z) const;
 
   // The cell coordinate of a value on an axis, as used for the points (clipped to the grid).
   std::int32_t cell_of(double v, int axis) const;
 
  private:
-  std::uint64_t key(std::int64_t x, std::int64_t y, std::int64_t z) const {
-    return (static_cast<std::uint64_t>(z) * static_cast<std::uint64_t>(dims_[1]) + static_cast<std::uint64_t>(y)) *
-               static_cast<std::uint64_t>(dims_[0]) +
-           static_cast<std::uint64_t>(x);
+  std::uint64_t row_key(std::int64_t y, std::int64_t z) const {
+    return static_cast<std::uint64_t>(z) * static_cast<std::uint64_t>(dims_[1]) + static_cast<std::uint64_t>(y);
   }
 
   bool usable_ = false;
@@ -71,9 +72,10 @@ class UniformGrid {
   std::int32_t dims_[3] = {1, 1, 1};
   std::vector<std::uint32_t> order_;
   std::vector<double> x_, y_, z_;
+  std::vector<std::int32_t> cell_x_;  // per position
   std::vector<Cell> cells_;
-  // Dense: start position of every cell (dims product + 1 entries). Sparse: the occupied cells'
-  // keys, in the order of cells_.
+  // Dense: start position of every row (dims_y * dims_z + 1 entries). Sparse: the occupied rows'
+  // keys and start positions (plus n at the end).
   std::vector<std::uint32_t> start_;
   std::vector<std::uint64_t> keys_;
 };
