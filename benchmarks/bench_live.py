@@ -1,6 +1,7 @@
 """Live and batch measurements on the default recording (loopback only).
 
   python benchmarks/bench_live.py offline            # streaming job over the LVX; read + extraction + chain
+  python benchmarks/bench_live.py one-core           # frame latency with a core to itself (virtual clock)
   python benchmarks/bench_live.py live --rate 1 2 4  # replay (separate process) -> live session
   python benchmarks/bench_live.py batch --copies 8   # 1 worker against 2 on a LocalCluster
 """
@@ -36,6 +37,51 @@ def offline():
                       "batch_cpu_s": c2 - c1, "batch_wall_s": w2 - w1, "batch_x_realtime_cpu": span / (c2 - c1)}))
 
 
+def one_core(path=None, drain_s=0.01):
+    """Frame latency had the streaming job a core to itself: packets arrive at their recorded
+    times and are handed over every ``drain_s``; the job's clock advances by its own CPU time
+    (process time, so other load on the machine inflates it only through shared caches)."""
+    import numpy as np
+
+    from sprintblur.live.stream import StreamJob, iter_lvx_packets
+    from sprintblur.livox_sdk.protocol import interval_for, parse_data_packet
+    from sprintblur.sim import default_recording
+
+    path = path or default_recording().lvx_path
+    state = {"v": 0.0, "c0": time.process_time()}
+
+    def clock():
+        return state["v"] + time.process_time() - state["c0"]
+
+    job = StreamJob(clock=clock)
+    items = [(parse_data_packet(raw), ns, devs) for raw, ns, devs in iter_lvx_packets(path)]
+    t0 = items[0][1]
+    dev = items[0][2][0]["type_code"] if items[0][2] else None
+    step = lambda dt: interval_for(dt, dev)  # noqa: E731
+    batch, due, free_at = [], None, 0.0
+    cpu0 = time.process_time()
+    for pk, ns, _ in items:
+        arrival = (ns - t0) * 1e-9
+        if due is None:
+            due = arrival + drain_s
+        if arrival >= due and batch:
+            state["v"], state["c0"] = max(free_at, due), time.process_time()
+            job.add_packets([b for b, _ in batch], step, [w for _, w in batch])
+            free_at = clock()
+            batch, due = [], arrival + drain_s
+        batch.append((pk, arrival))
+    state["v"], state["c0"] = max(free_at, due), time.process_time()
+    job.add_packets([b for b, _ in batch], step, [w for _, w in batch])
+    job.finish()
+    cpu = time.process_time() - cpu0
+    lat = np.array([1e3 * f.latency_s for f in job.frames if not f.held])
+    span = (items[-1][1] - t0) * 1e-9
+    print(json.dumps({"mode": "one core (virtual clock)", "frames": len(job.frames), "steady_frames": int(lat.size),
+                      "latency_ms_p50": float(np.percentile(lat, 50)), "latency_ms_p99": float(np.percentile(lat, 99)),
+                      "latency_ms_max": float(lat.max()), "cpu_s": cpu, "recording_s": span,
+                      "core_share": cpu / span}))
+
+
 def live(rates):
     from sprintblur.sim import default_recording
 
@@ -62,7 +108,12 @@ def live(rates):
 
 
 def batch(copies, workers_list):
+    """``copies`` copies of the default recording's LVX, on a LocalCluster of each size (one thread a
+    worker, both in this process); every result folder checked against ``correct`` on that file."""
+    import numpy as np
+
     from sprintblur.batch import run_batch
+    from sprintblur.cli import main
     from sprintblur.sim import default_recording
 
     src = default_recording().lvx_path
@@ -72,24 +123,46 @@ def batch(copies, workers_list):
         p = os.path.join(d, f"rec{i}.lvx")
         shutil.copy(src, p)
         inputs.append(p)
+    ref = os.path.join(d, "reference")
+    with open(os.devnull, "w") as null:
+        import contextlib
+
+        with contextlib.redirect_stdout(null):
+            main(["correct", inputs[0], "-o", ref, "--format", "npz"])
+    names = sorted(f for f in os.listdir(ref) if f.startswith("frame_"))
+    walls = {}
     for w in workers_list:
         out = os.path.join(d, f"out{w}")
+        la = os.getloadavg()[0]
         t0 = time.perf_counter()
         rows = run_batch(inputs, out, workers=w, extra_args=["--format", "npz"], progress=open(os.devnull, "w"))
-        print(json.dumps({"workers": w, "recordings": copies, "wall_s": time.perf_counter() - t0,
-                          "done": sum(r["status"] == "done" for r in rows)}))
+        walls[w] = time.perf_counter() - t0
+        same = 0
+        for r in rows:
+            got = sorted(f for f in os.listdir(r["folder"]) if f.startswith("frame_"))
+            if got == names and all(np.array_equal(np.load(os.path.join(r["folder"], n))["points"],
+                                                   np.load(os.path.join(ref, n))["points"]) for n in names):
+                same += 1
+        print(json.dumps({"workers": w, "recordings": copies, "wall_s": walls[w], "load_average_1min": la,
+                          "done": sum(r["status"] == "done" for r in rows), "same_as_correct": same,
+                          "task_s": [round(r.get("seconds") or 0, 2) for r in rows]}))
+    if len(walls) > 1:
+        a, b = min(walls), max(walls)
+        print(json.dumps({"speedup": walls[a] / walls[b], "workers": [a, b]}))
     shutil.rmtree(d, ignore_errors=True)
 
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
-    ap.add_argument("mode", choices=("offline", "live", "batch"))
+    ap.add_argument("mode", choices=("offline", "one-core", "live", "batch"))
     ap.add_argument("--rate", type=float, nargs="+", default=[1.0, 2.0, 4.0])
     ap.add_argument("--copies", type=int, default=8)
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     a = ap.parse_args()
     if a.mode == "offline":
         offline()
+    elif a.mode == "one-core":
+        one_core()
     elif a.mode == "live":
         live(a.rate)
     else:
