@@ -37,7 +37,7 @@ def offline():
                       "batch_cpu_s": c2 - c1, "batch_wall_s": w2 - w1, "batch_x_realtime_cpu": span / (c2 - c1)}))
 
 
-def one_core(path=None, drain_s=0.01):
+def one_core(rate=1.0, path=None, drain_s=0.01):
     """Frame latency had the streaming job a core to itself: packets arrive at their recorded
     times and are handed over every ``drain_s``; the job's clock advances by its own CPU time
     (process time, so other load on the machine inflates it only through shared caches)."""
@@ -61,7 +61,7 @@ def one_core(path=None, drain_s=0.01):
     batch, due, free_at = [], None, 0.0
     cpu0 = time.process_time()
     for pk, ns, _ in items:
-        arrival = (ns - t0) * 1e-9
+        arrival = (ns - t0) * 1e-9 / rate
         if due is None:
             due = arrival + drain_s
         if arrival >= due and batch:
@@ -74,12 +74,19 @@ def one_core(path=None, drain_s=0.01):
     job.add_packets([b for b, _ in batch], step, [w for _, w in batch])
     job.finish()
     cpu = time.process_time() - cpu0
-    lat = np.array([1e3 * f.latency_s for f in job.frames if not f.held])
-    span = (items[-1][1] - t0) * 1e-9
-    print(json.dumps({"mode": "one core (virtual clock)", "frames": len(job.frames), "steady_frames": int(lat.size),
-                      "latency_ms_p50": float(np.percentile(lat, 50)), "latency_ms_p99": float(np.percentile(lat, 99)),
-                      "latency_ms_max": float(lat.max()), "cpu_s": cpu, "recording_s": span,
-                      "core_share": cpu / span}))
+    steady = [f for f in job.frames if not f.held]
+    lat = np.array([1e3 * f.latency_s for f in steady])
+    # The backlog of the background model and the frames held for it: frames until the latency is
+    # back under 100 ms, and the latency after that.
+    back = int(np.argmax(lat < 100)) if (lat < 100).any() else lat.size
+    span = (items[-1][1] - t0) * 1e-9 / rate
+    print(json.dumps({"mode": "one core (virtual clock)", "rate": rate, "frames": len(job.frames),
+                      "steady_frames": int(lat.size), "latency_ms_p50": float(np.percentile(lat, 50)),
+                      "latency_ms_p99": float(np.percentile(lat, 99)), "latency_ms_max": float(lat.max()),
+                      "catch_up_frames": back,
+                      "latency_ms_p99_after_catch_up": float(np.percentile(lat[back:], 99)) if back < lat.size else None,
+                      "cpu_s": cpu, "wall_s_at_rate": span, "core_share": cpu / span,
+                      "load_average_1min": os.getloadavg()[0]}))
 
 
 def live(rates):
@@ -162,7 +169,8 @@ if __name__ == "__main__":
     if a.mode == "offline":
         offline()
     elif a.mode == "one-core":
-        one_core()
+        for r in a.rate:
+            one_core(r)
     elif a.mode == "live":
         live(a.rate)
     else:

@@ -114,19 +114,6 @@ def _keys(points: np.ndarray, size: float):
     return (c[:, 0] << (2 * _KEY_BITS)) | (c[:, 1] << _KEY_BITS) | c[:, 2], ok
 
 
-def _occupancy_static(keys, t, window, static_fraction):
-    """Sorted keys occupied in at least ``static_fraction`` of the time windows holding points."""
-    if keys.size == 0:
-        return np.zeros(0, np.int64)
-    win = np.floor((t - t.min()) / window).astype(np.int64)
-    win = np.unique(win, return_inverse=True)[1].reshape(-1)
-    n_win = int(win.max()) + 1
-    vox, dense = np.unique(keys, return_inverse=True)       # dense ids < N: the product fits
-    pairs = np.unique(dense.reshape(-1) * n_win + win)
-    counts = np.bincount(pairs // n_win, minlength=vox.size)
-    return vox[counts >= static_fraction * n_win]
-
-
 def _contains(sorted_keys, keys):
     if sorted_keys.size == 0:
         return np.zeros(keys.shape, bool)
@@ -227,6 +214,17 @@ def fit_sprint_curve(t, d, frame_duration, start=None) -> DisplacementCurve:
                              float(np.sqrt(np.mean(resid ** 2))), (float(t.min()), float(t.max())))
 
 
+def _view_keys(p, angle, size, shift=0):
+    """Keys of the sensor's view cells: ``angle`` (rad) of azimuth and elevation by ``size`` of range."""
+    rng = np.linalg.norm(p, axis=1)
+    az = np.arctan2(p[:, 1], p[:, 0])
+    el = np.arctan2(p[:, 2], np.hypot(p[:, 0], p[:, 1]))
+    cells = np.stack([np.floor(az / angle), np.floor(el / angle), np.floor(rng / size) + shift], axis=1)
+    ok = (np.abs(cells) < _KEY_OFF - 1).all(axis=1)
+    c = np.where(ok[:, None], cells, 0).astype(np.int64) + _KEY_OFF
+    return (c[:, 0] << (2 * _KEY_BITS)) | (c[:, 1] << _KEY_BITS) | c[:, 2], ok
+
+
 class BackgroundModel:
     """Static scene from occupancy over time windows, learnt once from the first seconds.
 
@@ -234,25 +232,24 @@ class BackgroundModel:
     axes (``voxel_size``: the ground and everything near) and, for the far scene where the scan is
     sparse per voxel, cells of the sensor's view (``angle_deg`` of azimuth and elevation, by
     ``voxel_size`` of range; a range bin either side counts too, for surfaces on a bin boundary).
+    ``static`` / ``static_view``: the sorted keys of the static cells (``OccupancyLearner``).
     """
 
-    def __init__(self, points_track, points_sensor, times, voxel_size, window, static_fraction,
-                 angle_deg: float = 0.25):
+    def __init__(self, static, static_view, voxel_size, angle_deg: float = 0.25):
         self.voxel_size, self.angle = voxel_size, np.radians(angle_deg)
-        keys, ok = _keys(points_track, voxel_size)
-        self.static = _occupancy_static(keys[ok], times[ok], window, static_fraction)
-        keys, ok = self._view_keys(points_sensor)
-        self.static_view = _occupancy_static(keys[ok], times[ok], window, static_fraction)
+        self.static = np.asarray(static, np.int64)
+        self.static_view = np.asarray(static_view, np.int64)
+
+    @classmethod
+    def learn(cls, points_track, points_sensor, times, voxel_size, window, static_fraction,
+              angle_deg: float = 0.25) -> "BackgroundModel":
+        """From all the points at once (windows of ``window`` s from t = 0)."""
+        learner = OccupancyLearner(voxel_size, window, static_fraction, angle_deg)
+        learner.add(points_track, points_sensor, times)
+        return learner.model()
 
     def _view_keys(self, p, shift=0):
-        rng = np.linalg.norm(p, axis=1)
-        az = np.arctan2(p[:, 1], p[:, 0])
-        el = np.arctan2(p[:, 2], np.hypot(p[:, 0], p[:, 1]))
-        cells = np.stack([np.floor(az / self.angle), np.floor(el / self.angle),
-                          np.floor(rng / self.voxel_size) + shift], axis=1)
-        ok = (np.abs(cells) < _KEY_OFF - 1).all(axis=1)
-        c = np.where(ok[:, None], cells, 0).astype(np.int64) + _KEY_OFF
-        return (c[:, 0] << (2 * _KEY_BITS)) | (c[:, 1] << _KEY_BITS) | c[:, 2], ok
+        return _view_keys(p, self.angle, self.voxel_size, shift)
 
     def mask(self, points_track, points_sensor) -> np.ndarray:
         keys, ok = _keys(points_track, self.voxel_size)
@@ -267,6 +264,62 @@ class BackgroundModel:
                 hit |= _contains(self.static_view, keys + shift)
             out[rest[ok & hit]] = True
         return out
+
+
+class OccupancyLearner:
+    """The background model's occupancy counted as the points arrive: the points of each time
+    window (``window`` s from t = 0) are reduced to the keys of the cells they occupy once the
+    window is past (``reduce_before``), so making the model at the end only merges key sets.
+    A cell is static when occupied in at least ``static_fraction`` of the windows holding points."""
+
+    def __init__(self, voxel_size, window, static_fraction, angle_deg: float = 0.25):
+        self.voxel_size, self.window, self.static_fraction = voxel_size, window, static_fraction
+        self.angle_deg, self.angle = angle_deg, np.radians(angle_deg)
+        self._raw: dict = {}             # window -> [(track, sensor)] not yet reduced
+        self._keys: dict = {}            # window -> [(track keys, view keys)], each unique
+
+    @property
+    def empty(self) -> bool:
+        return not self._raw and not self._keys
+
+    def add(self, points_track, points_sensor, t) -> None:
+        if len(t) == 0:
+            return
+        win = np.floor(np.asarray(t) / self.window).astype(np.int64)
+        if win[0] == win[-1] and (win == win[0]).all():
+            self._raw.setdefault(int(win[0]), []).append((points_track, points_sensor))
+            return
+        for w in np.unique(win).tolist():
+            sel = win == w
+            self._raw.setdefault(w, []).append((points_track[sel], points_sensor[sel]))
+
+    def reduce_before(self, t_done: float) -> None:
+        """Reduce the windows that end by ``t_done`` (later points for them are still taken)."""
+        for w in [w for w in self._raw if (w + 1) * self.window <= t_done]:
+            self._reduce(w)
+
+    def _reduce(self, w):
+        parts = self._raw.pop(w)
+        track = np.concatenate([a for a, _ in parts])
+        sensor = np.concatenate([b for _, b in parts])
+        k, ok = _keys(track, self.voxel_size)
+        v, vok = _view_keys(sensor, self.angle, self.voxel_size)
+        self._keys.setdefault(w, []).append((np.unique(k[ok]), np.unique(v[vok])))
+
+    def model(self) -> BackgroundModel:
+        for w in list(self._raw):
+            self._reduce(w)
+        n_win = len(self._keys)
+
+        def static(i):
+            if n_win == 0:
+                return np.zeros(0, np.int64)
+            per = [np.unique(np.concatenate([p[i] for p in parts])) if len(parts) > 1 else parts[0][i]
+                   for parts in self._keys.values()]
+            keys, counts = np.unique(np.concatenate(per), return_counts=True)
+            return keys[counts >= self.static_fraction * n_win]
+
+        return BackgroundModel(static(0), static(1), self.voxel_size, self.angle_deg)
 
 
 class StreamJob:
@@ -293,8 +346,9 @@ class StreamJob:
         self.chain_fallbacks = 0
         self.process_seconds = 0.0
         self.background: Optional[BackgroundModel] = None
-        self._bg_pts: list = []
-        self._bg_t: list = []
+        e = self.cfg.extraction
+        self._learner = OccupancyLearner(e.voxel_size, self.cfg.background_window, e.static_fraction,
+                                         self.cfg.background_angle_deg)
         self._held: list = []            # closed frames waiting for the background model
         self._open: dict = {}            # frame index -> [points list, times list]
         self._origin = None              # ns of the segment's first packet
@@ -380,8 +434,7 @@ class StreamJob:
                 track = self.cfg.mount.to_track(sp)
                 t = (st - self._t0_ns) * 1e-9
                 if self.background is None:
-                    self._bg_pts.append((track, sp))
-                    self._bg_t.append(t)
+                    self._learner.add(track, sp, t)
                 order = np.argsort(kk, kind="stable")
                 ks, first = np.unique(kk[order], return_index=True)
                 bounds = np.append(first, len(order))
@@ -393,15 +446,18 @@ class StreamJob:
                     slot[2].append(sp[sel])
             self._watermark = max(self._watermark, int(ts[p:q].max()))
             self._closed_upto = max(self._closed_upto, self._closed_upto_at(self._watermark))
-            if self.background is None and self._watermark - self._t0_ns >= self.cfg.background_s * 1e9:
-                self._learn_background()
+            if self.background is None:
+                if self._watermark - self._t0_ns >= self.cfg.background_s * 1e9:
+                    self._learn_background()
+                else:
+                    self._learner.reduce_before((self._watermark - self.late_ns - self._t0_ns) * 1e-9)
             self._close_due()
             p = q
 
     def finish(self) -> list:
         """Close every open frame and emit what is held; returns all frames."""
         self._close_all()
-        if self.background is None and self._bg_pts:
+        if self.background is None and not self._learner.empty:
             self._learn_background()
         self._flush_window(force=True)
         return self.frames
@@ -445,13 +501,8 @@ class StreamJob:
             self._process(frame, held=False)
 
     def _learn_background(self):
-        e = self.cfg.extraction
-        track = np.concatenate([a for a, _ in self._bg_pts]) if self._bg_pts else np.zeros((0, 3))
-        sensor = np.concatenate([b for _, b in self._bg_pts]) if self._bg_pts else np.zeros((0, 3))
-        t = np.concatenate(self._bg_t) if self._bg_t else np.zeros(0)
-        self.background = BackgroundModel(track, sensor, t, e.voxel_size, self.cfg.background_window,
-                                          e.static_fraction, self.cfg.background_angle_deg)
-        self._bg_pts, self._bg_t = [], []
+        self.background = self._learner.model()
+        self._learner = None
         held, self._held = self._held, []
         for frame in held:
             self._process(frame, held=True)
