@@ -19,6 +19,8 @@ WHAT = {
     "npz_empty_member_name.npz": "a zip member with an empty name: IndexError in zipfile's is_dir",
     "bag_msgdef_constant.bag": "a ROS 1 bag whose message definition holds a damaged constant: rosbags "
                                "compiles it into Python code that raises SyntaxError",
+    "laz_backend_panic.laz": "a LAZ stream on which the LAZ backend panics (index out of bounds in its "
+                             "arithmetic decoder): pyo3's PanicException, a BaseException",
     "laz_layer_sizes.laz": "a layered (LAS 1.4) LAZ chunk announcing 2.8e8 points and 21 GB of layers: "
                            "2.1 GB allocated by the LAZ backend before it failed",
 }

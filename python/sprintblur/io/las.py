@@ -33,6 +33,13 @@ def _errors(laspy):
     return tuple(errs)
 
 
+def _is_backend_panic(e: BaseException) -> bool:
+    """A Rust panic inside the LAZ backend (lazrs) on damaged data: pyo3 raises it as
+    ``pyo3_runtime.PanicException``, a BaseException that no public module exports."""
+    t = type(e)
+    return t.__name__ == "PanicException" and t.__module__ == "pyo3_runtime"
+
+
 def _laspy():
     try:
         import laspy
@@ -254,6 +261,10 @@ def read_las(path, *, max_points=None, limits=None) -> PointRecording:
     except _errors(laspy) as e:
         # A damaged header or LAZ stream makes laspy fail anywhere (struct errors, bad sizes, ...).
         raise ValueError(f"{path}: cannot read LAS/LAZ ({type(e).__name__}: {e})") from None
+    except BaseException as e:
+        if not _is_backend_panic(e):
+            raise
+        raise ValueError(f"{path}: cannot read LAZ (the LAZ backend failed: {e})") from None
 
 
 def iter_las(path, *, chunk_points: int = 1_000_000, limits=None):
@@ -284,6 +295,10 @@ def iter_las(path, *, chunk_points: int = 1_000_000, limits=None):
         raise ValueError(f"{path}: cannot read LAS/LAZ ({e})") from None
     except _errors(laspy) as e:
         raise ValueError(f"{path}: cannot read LAS/LAZ ({type(e).__name__}: {e})") from None
+    except BaseException as e:
+        if not _is_backend_panic(e):
+            raise
+        raise ValueError(f"{path}: cannot read LAZ (the LAZ backend failed: {e})") from None
 
 
 def write_las(path, columns: dict, *, scale: float = 1e-4, compress=None):
