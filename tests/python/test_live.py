@@ -215,3 +215,29 @@ def test_correct_streaming_refuses_what_is_not_lvx_v1(tmp_path):
     r = subprocess.run([sys.executable, "-m", "sprintblur", "correct", str(bad), "--streaming", "-o",
                         str(tmp_path / "o")], capture_output=True, text=True, timeout=60)
     assert r.returncode != 0 and "LVX v1.1" in r.stderr and not (tmp_path / "o").exists()
+
+
+def test_background_learnt_window_by_window_equals_all_at_once():
+    from sprintblur.live.stream import BackgroundModel, OccupancyLearner
+
+    rng = np.random.default_rng(3)
+    n = 6000
+    t = np.sort(rng.uniform(0, 1.0, n))
+    static = rng.uniform([-5, -5, 0], [5, 5, 2], (40, 3))
+    pts = static[rng.integers(0, 40, n)] + rng.normal(0, 0.02, (n, 3))
+    mover = rng.random(n) < 0.2                     # a body crossing the scene: never static
+    pts[mover] = np.c_[-4 + 8 * t[mover], np.zeros(mover.sum()), np.ones(mover.sum())]
+    sensor = pts + [10.0, 0.0, -0.8]
+    whole = BackgroundModel.learn(pts, sensor, t, 0.15, 0.2, 0.5)
+    inc = OccupancyLearner(0.15, 0.2, 0.5)
+    late = np.flatnonzero(t < 0.2)[::50]            # points of the first window arriving at the end
+    order = np.r_[np.setdiff1d(np.arange(n), late), late]
+    for chunk in np.array_split(order, 37):
+        inc.add(pts[chunk], sensor[chunk], t[chunk])
+        inc.reduce_before(float(t[chunk].max()))
+    assert len(inc._keys[0]) == 2                   # the first window reduced, then its late points
+    model = inc.model()
+    assert whole.static.size > 0 and whole.static_view.size > 0
+    assert np.array_equal(model.static, whole.static) and np.array_equal(model.static_view, whole.static_view)
+    assert not model.mask(pts[mover], sensor[mover]).all()
+    assert model.mask(pts[~mover], sensor[~mover]).mean() > 0.9
