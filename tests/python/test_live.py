@@ -241,3 +241,25 @@ def test_background_learnt_window_by_window_equals_all_at_once():
     assert np.array_equal(model.static, whole.static) and np.array_equal(model.static_view, whole.static_view)
     assert not model.mask(pts[mover], sensor[mover]).all()
     assert model.mask(pts[~mover], sensor[~mover]).mean() > 0.9
+
+
+def test_sprint_curve_from_the_last_window_fits_as_the_batch_fit():
+    import warnings
+
+    from sprintblur.live.stream import _sprint_terms, fit_sprint_curve
+    from sprintblur.motion import fit_displacement_curve
+
+    rng = np.random.default_rng(5)
+    start = None
+    for k in range(30):                              # a window moving on by one frame, 0.5-2 s in
+        t = 0.5 + 0.05 * (k + np.arange(10))
+        d = _sprint_terms(t, 0.05, 10.0, 1.2, 0.2)[0] + rng.normal(0, 0.01, t.size)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            ref = fit_displacement_curve(t, d, "sprint", 0.05)
+        got = fit_sprint_curve(t, d, 0.05, start)
+        start = [got.params[n] for n in ("v_max", "tau", "t_start")]
+        assert got.rms_residual <= ref.rms_residual + 1e-6
+        assert abs(got(t[-1]) - ref(t[-1])) < 5e-3
+    with pytest.raises(ValueError, match="at least 3"):
+        fit_sprint_curve([0.1, 0.2], [0.3, 0.3], 0.05)
