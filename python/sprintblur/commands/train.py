@@ -1,4 +1,5 @@
-"""`sprintblur train`: train the PointNet++ SSG recognition model on ModelNet (five classes)."""
+"""`sprintblur train`: train the PointNet++ SSG recognition model on ModelNet: the paper's five
+classes on full surfaces, or the forty-class lidar40 instrument on single views."""
 from __future__ import annotations
 
 import argparse
@@ -8,9 +9,12 @@ EPILOG = """examples:
   SPRINTBLUR_MODELNET=/data/ModelNet40 sprintblur train --epochs 40 --out runs/short
   sprintblur train --out /tmp/sprintblur-train --stop-after-minutes 50   # run in parts; rerun to resume
   sprintblur train --out /tmp/sprintblur-train --precision bf16 --export-to weights.pt
+  # the lidar40 instrument (forty classes from the folder, single views, validation split):
+  sprintblur train --data ../shared/data/modelnet40 --views single --num-points 256 --centers 128,32 --val-fraction 0.1 --schedule cosine --balance 0.5 --epochs 16 --max-steps-per-epoch 140 --batch-size 32 --precision bf16 --out /tmp/lidar40
 
 Rerunning with the same --out resumes after the last finished epoch (last.pt).
-Weights of the best test accuracy are in <out>/best.pt, per-epoch metrics in <out>/log.jsonl.
+Weights of the best test accuracy (with --val-fraction: of the best validation accuracy, the test
+split untouched) are in <out>/best.pt, per-epoch metrics in <out>/log.jsonl.
 """
 
 
@@ -37,9 +41,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "tie) or the last one (last.pt) (default: %(default)s)")
     p.add_argument("--stop-after-minutes", type=float, default=0.0,
                    help="stop cleanly after the epoch that passes this many minutes (0 = never)")
-    p.add_argument("--classes", default="paper5", metavar="NAMES",
-                   help="'paper5' (the paper's five classes), 'all' (every class folder of --data) or a "
-                        "comma-separated list (default: %(default)s)")
+    p.add_argument("--classes", default="all", metavar="NAMES",
+                   help="'all' (every class folder of --data, sorted: the five-class folder gives the paper's "
+                        "five), 'paper5' (those five by name) or a comma-separated list (default: %(default)s)")
     p.add_argument("--views", choices=("full", "single"), default="full",
                    help="full surfaces (the paper) or LiDAR-like single views (the lidar40 instrument)")
     p.add_argument("--centers", default="512,128", metavar="C1,C2",

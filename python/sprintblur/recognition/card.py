@@ -53,7 +53,7 @@ def measures_section(measures_path) -> str:
                    f"single views {_pct(p5['single']['overall'])} (person recall {p5['single']['person_vs_rest']['recall']:.2f}, "
                    f"precision {p5['single']['person_vs_rest']['precision']:.2f}).\n")
     if "yaw" in m:
-        out.append("### Yaw stability (20 person test shapes at 8 yaws, 45 degrees apart)\n")
+        out.append("### Yaw stability (20 person test shapes at 8 yaws, 45 degrees apart; 2 sampling repeats)\n")
         out.append("| instrument | full surfaces: person at all 8 yaws | single view (fixed viewpoint behind): person at all 8 yaws |\n|---|---|---|")
         for inst, y in m["yaw"].items():
             out.append(f"| {inst} | {_pct(y['full']['person_at_all_yaws'])} | {_pct(y['single']['person_at_all_yaws'])} |")

@@ -318,7 +318,7 @@ def run_all(out_dir, data=None, seed: int = 0, instruments=("lidar40", "paper5")
         result["modelnet"] = {"lidar40": modelnet_measures("lidar40", root, seed=seed, log=log)}
         if "paper5" in instruments and five.is_dir():
             result["modelnet"]["paper5_on_5class"] = modelnet_measures("paper5", five, seed=seed, log=log)
-        result["yaw"] = {inst: yaw_stability(inst, root, seed=seed) for inst in instruments}
+        result["yaw"] = {inst: yaw_stability(inst, root, repeats=2, seed=seed) for inst in instruments}
         log(f"yaw done ({time.time() - t0:.0f} s)")
     result["synthetic"] = {inst: synthetic_shapes(inst, seed=seed) for inst in instruments}
     speeds = (0.0, 11.0) if quick else SPEEDS

@@ -48,7 +48,7 @@ class TrainConfig:
     max_steps_per_epoch: int = 0      # 0 = the whole split (a smaller number is for tests)
     stop_after_minutes: float = 0.0   # 0 = never; otherwise stop cleanly after the epoch that passes it
     precision: str = "fp32"           # "bf16": matrix products in bfloat16 (autocast); fast on CPUs with AMX
-    classes: tuple | None = field(default_factory=lambda: CLASSES)   # None: every class folder of the data
+    classes: tuple | None = None      # None: every class folder of the data (the five-class folder: CLASSES)
     views: str = "full"               # "full": the paper's full surfaces; "single": LiDAR-like single views
     centers: tuple = (512, 128)       # FPS centres of the two set-abstraction levels
     source_points: int = 1024         # points read per shape (single views are drawn from these)
