@@ -263,3 +263,25 @@ def test_sprint_curve_from_the_last_window_fits_as_the_batch_fit():
         assert abs(got(t[-1]) - ref(t[-1])) < 5e-3
     with pytest.raises(ValueError, match="at least 3"):
         fit_sprint_curve([0.1, 0.2], [0.3, 0.3], 0.05)
+
+
+def test_cell_clusters_never_merge_what_the_points_keep_apart():
+    from sprintblur import _core
+    from sprintblur.live.stream import cell_clusters
+
+    rng = np.random.default_rng(11)
+    body = rng.normal([0, 0, 1], [0.15, 0.1, 0.4], (3000, 3))            # dense: many points a cell
+    other = rng.normal([0, 2.0, 1], [0.1, 0.1, 0.3], (400, 3))           # a second person beside it
+    stray = rng.uniform([-20, -5, 0], [20, 5, 3], (300, 3))
+    pts = np.concatenate([other, body, stray])
+    exact = _core.euclidean_clusters(pts, 0.25, 3)
+    got = cell_clusters(pts, 0.25, 3)
+    assert got.shape == exact.shape and got.dtype == np.int32
+    # Each cell cluster lies inside one exact cluster (a refinement: nothing merged) ...
+    for c in range(int(got.max()) + 1):
+        assert np.unique(exact[got == c]).size == 1
+    # ... the two people are apart, labelled by size (the body 0, the other 1) as the core labels them.
+    assert np.array_equal(got[400:3400] == 0, exact[400:3400] == 0) and (got[400:3400] == 0).mean() > 0.99
+    assert np.array_equal(got[:400] == 1, exact[:400] == 1) and (got[:400] == 1).mean() > 0.95
+    assert (got == -1).sum() >= (exact == -1).sum()
+    assert cell_clusters(np.zeros((0, 3)), 0.25, 3).size == 0

@@ -17,8 +17,9 @@ the order they arrived), and both write the same frames.
   ``static_fraction`` of them is static scene. Frames of that period are held and processed once
   the model exists.
 * Runner: per frame, the points outside the static voxels (and inside the lane box, if any) are
-  split into Euclidean clusters (the C++ core) and followed with the constant-velocity
-  prediction of ``sprintblur.extraction``.
+  split into Euclidean clusters (the C++ core, over the occupied cells of a fifth of the
+  tolerance: ``cell_clusters``) and followed with the constant-velocity prediction of
+  ``sprintblur.extraction``.
 * Chain: SOR per frame (k = 10, l = 2.0), then r_t from the displacement curve fitted over the
   last ``window_frames`` runner frames and y_t, z_t from their head track (the estimates of
   ``pipeline.process_frames`` over that window, causal); the correction of the newest frame.
@@ -322,6 +323,34 @@ class OccupancyLearner:
         return BackgroundModel(static(0), static(1), self.voxel_size, self.angle_deg)
 
 
+CELL_FRACTION = 5       # cells of the foreground for clustering: the tolerance / 5
+
+
+def cell_clusters(points, tolerance, min_size):
+    """Euclidean cluster labels as ``_core.euclidean_clusters`` gives them (0 = most points, ties by
+    the first point; -1 below ``min_size`` points), the clustering run over the occupied cells of
+    side ``tolerance / CELL_FRACTION``, one point of each standing for it: a runner close to the
+    sensor puts thousands of points a frame in a few hundred cells. Points of one cell lie within
+    0.35 tolerance of each other and two cells join only through two real points within the
+    tolerance, so no cluster is merged that the points would keep apart; two cells whose points
+    come within the tolerance only away from their standing points stay apart (a thin bridge)."""
+    pts = np.asarray(points, dtype=np.float64)
+    if len(pts) == 0:
+        return np.zeros(0, np.int32)
+    keys, _ = _keys(pts, tolerance / CELL_FRACTION)
+    _, first, inv = np.unique(keys, return_index=True, return_inverse=True)
+    rep = _core.euclidean_clusters(pts[first], tolerance, 1)[inv.reshape(-1)]
+    n = int(rep.max()) + 1
+    counts = np.bincount(rep, minlength=n)
+    first_pt = np.full(n, len(pts))
+    np.minimum.at(first_pt, rep, np.arange(len(pts)))
+    order = np.lexsort((first_pt, -counts))            # most points first, then the first point
+    label = np.full(n, -1, np.int32)
+    kept = order[counts[order] >= max(int(min_size), 1)]
+    label[kept] = np.arange(kept.size, dtype=np.int32)
+    return label[rep]
+
+
 class StreamJob:
     """Feed packets with ``add_packet`` (or points with ``add_points``), then ``finish``.
 
@@ -526,7 +555,7 @@ class StreamJob:
         idx = np.flatnonzero(cand)
         if idx.size < e.min_points:
             return np.zeros(0, np.int64)
-        labels = _core.euclidean_clusters(pts[idx], e.cluster_tolerance, e.min_cluster_points)
+        labels = cell_clusters(pts[idx], e.cluster_tolerance, e.min_cluster_points)
         chosen = idx[extraction.follow_runner(pts[idx], labels, self._history, t_ref, e)]
         if chosen.size < e.min_points:
             return np.zeros(0, np.int64)
