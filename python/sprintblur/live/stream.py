@@ -108,11 +108,20 @@ class StreamFrame:
         return np.asarray(self.points, dtype=dtype)
 
 
-def _keys(points: np.ndarray, size: float):
+def _cells(points: np.ndarray, size: float):
+    """(N, 3) int64 cells (offset by _KEY_OFF, so >= 1) and whether each fits in the key."""
     cells = np.floor(points / size)
     ok = (np.abs(cells) < _KEY_OFF - 1).all(axis=1)
-    c = np.where(ok[:, None], cells, 0).astype(np.int64) + _KEY_OFF
-    return (c[:, 0] << (2 * _KEY_BITS)) | (c[:, 1] << _KEY_BITS) | c[:, 2], ok
+    return np.where(ok[:, None], cells, 0).astype(np.int64) + _KEY_OFF, ok
+
+
+def _pack(c):
+    return (c[:, 0] << (2 * _KEY_BITS)) | (c[:, 1] << _KEY_BITS) | c[:, 2]
+
+
+def _keys(points: np.ndarray, size: float):
+    c, ok = _cells(points, size)
+    return _pack(c), ok
 
 
 def _contains(sorted_keys, keys):
@@ -215,15 +224,63 @@ def fit_sprint_curve(t, d, frame_duration, start=None) -> DisplacementCurve:
                              float(np.sqrt(np.mean(resid ** 2))), (float(t.min()), float(t.max())))
 
 
-def _view_keys(p, angle, size, shift=0):
-    """Keys of the sensor's view cells: ``angle`` (rad) of azimuth and elevation by ``size`` of range."""
+def _view_cells(p, angle, size):
+    """Cells of the sensor's view: ``angle`` (rad) of azimuth and elevation by ``size`` of range."""
     rng = np.linalg.norm(p, axis=1)
     az = np.arctan2(p[:, 1], p[:, 0])
     el = np.arctan2(p[:, 2], np.hypot(p[:, 0], p[:, 1]))
-    cells = np.stack([np.floor(az / angle), np.floor(el / angle), np.floor(rng / size) + shift], axis=1)
+    cells = np.stack([np.floor(az / angle), np.floor(el / angle), np.floor(rng / size)], axis=1)
     ok = (np.abs(cells) < _KEY_OFF - 1).all(axis=1)
-    c = np.where(ok[:, None], cells, 0).astype(np.int64) + _KEY_OFF
-    return (c[:, 0] << (2 * _KEY_BITS)) | (c[:, 1] << _KEY_BITS) | c[:, 2], ok
+    return np.where(ok[:, None], cells, 0).astype(np.int64) + _KEY_OFF, ok
+
+
+def _view_keys(p, angle, size):
+    c, ok = _view_cells(p, angle, size)
+    return _pack(c), ok
+
+
+class _CellTable:
+    """Membership of cells in a sorted key set: a dense table over the set's bounding box (one
+    byte a cell, up to ``max_cells``), else a binary search. ``range_dilate``: a cell also counts
+    when its neighbour along the last axis (the range bin) is in the set."""
+
+    def __init__(self, keys, range_dilate=False, max_cells=1 << 26):
+        self.keys = np.asarray(keys, np.int64)
+        self.dilate = range_dilate
+        self.table = None
+        if self.keys.size == 0:
+            return
+        m = (1 << _KEY_BITS) - 1
+        c = np.stack([(self.keys >> (2 * _KEY_BITS)) & m, (self.keys >> _KEY_BITS) & m, self.keys & m], axis=1)
+        self.lo = c.min(axis=0) - (1 if range_dilate else 0)
+        self.dims = c.max(axis=0) + (1 if range_dilate else 0) - self.lo + 1
+        if int(np.prod(self.dims)) > max_cells:
+            return
+        t = np.zeros(tuple(self.dims.tolist()), bool)
+        i = c - self.lo
+        t[i[:, 0], i[:, 1], i[:, 2]] = True
+        if range_dilate:
+            d = t.copy()
+            d[:, :, 1:] |= t[:, :, :-1]
+            d[:, :, :-1] |= t[:, :, 1:]
+            t = d
+        self.table = t
+
+    def contains(self, cells, ok) -> np.ndarray:
+        if self.keys.size == 0:
+            return np.zeros(len(cells), bool)
+        if self.table is None:
+            keys = _pack(cells)
+            hit = _contains(self.keys, keys)
+            if self.dilate:
+                hit |= _contains(self.keys, keys - 1) | _contains(self.keys, keys + 1)
+            return ok & hit
+        i = cells - self.lo
+        inside = ok & ((i >= 0) & (i < self.dims)).all(axis=1)
+        out = np.zeros(len(cells), bool)
+        j = i[inside]
+        out[inside] = self.table[j[:, 0], j[:, 1], j[:, 2]]
+        return out
 
 
 class BackgroundModel:
@@ -240,6 +297,8 @@ class BackgroundModel:
         self.voxel_size, self.angle = voxel_size, np.radians(angle_deg)
         self.static = np.asarray(static, np.int64)
         self.static_view = np.asarray(static_view, np.int64)
+        self._voxels = _CellTable(self.static)
+        self._views = _CellTable(self.static_view, range_dilate=True)
 
     @classmethod
     def learn(cls, points_track, points_sensor, times, voxel_size, window, static_fraction,
@@ -249,21 +308,14 @@ class BackgroundModel:
         learner.add(points_track, points_sensor, times)
         return learner.model()
 
-    def _view_keys(self, p, shift=0):
-        return _view_keys(p, self.angle, self.voxel_size, shift)
-
     def mask(self, points_track, points_sensor) -> np.ndarray:
-        keys, ok = _keys(points_track, self.voxel_size)
-        out = ok & _contains(self.static, keys)
+        cells, ok = _cells(points_track, self.voxel_size)
+        out = self._voxels.contains(cells, ok)
         rest = np.flatnonzero(~out)                 # the view grid only for what the voxels left
         if rest.size and self.static_view.size:
-            keys, ok = self._view_keys(points_sensor[rest])
-            # The range cell is the key's lowest field, kept a cell off the edges: key +- 1 is the
-            # neighbouring range bin.
-            hit = np.zeros(rest.size, bool)
-            for shift in (0, -1, 1):
-                hit |= _contains(self.static_view, keys + shift)
-            out[rest[ok & hit]] = True
+            # A range bin either side counts too (surfaces on a bin boundary).
+            cells, ok = _view_cells(points_sensor[rest], self.angle, self.voxel_size)
+            out[rest[self._views.contains(cells, ok)]] = True
         return out
 
 
