@@ -21,6 +21,8 @@ WHAT = {
                                "compiles it into Python code that raises SyntaxError",
     "laz_backend_panic.laz": "a LAZ stream on which the LAZ backend panics (index out of bounds in its "
                              "arithmetic decoder): pyo3's PanicException, a BaseException",
+    "laz_chunk_size.laz": "a LAZ chunk size of 4.3e9 points: the LAZ backend's buffer capacity overflowed and "
+                          "the process aborted",
     "laz_layer_sizes.laz": "a layered (LAS 1.4) LAZ chunk announcing 2.8e8 points and 21 GB of layers: "
                            "2.1 GB allocated by the LAZ backend before it failed",
 }

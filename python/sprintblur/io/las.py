@@ -18,6 +18,7 @@ from .limits import resolve
 from .recording import PointRecording
 
 MAX_POINTS = 1 << 36
+MAX_CHUNK_POINTS = 1 << 22
 
 
 def _errors(laspy):
@@ -202,6 +203,10 @@ def _check_layered_chunks(path, head, point_offset, table, laszip: bytes):
         raise ValueError(f"{path}: LAZ description (laszip VLR) truncated ({len(laszip)} bytes)")
     compressor, chunk_size = struct.unpack_from("<H", laszip, 0)[0], struct.unpack_from("<I", laszip, 12)[0]
     n_items = struct.unpack_from("<H", laszip, 32)[0]
+    # The backend allocates a chunk's points at once (and aborts the process on a capacity
+    # overflow); writers use 50,000.
+    if compressor in (2, 3) and chunk_size != 0xFFFFFFFF and not 1 <= chunk_size <= MAX_CHUNK_POINTS:
+        raise ValueError(f"{path}: LAZ chunk size {chunk_size} points outside 1-{MAX_CHUNK_POINTS}")
     if compressor != 3 or len(laszip) < 34 + 6 * n_items:
         return   # point-wise compression: no per-chunk sizes to check
     layers, raw_size = 0, 0
