@@ -285,3 +285,20 @@ def test_cell_clusters_never_merge_what_the_points_keep_apart():
     assert np.array_equal(got[:400] == 1, exact[:400] == 1) and (got[:400] == 1).mean() > 0.95
     assert (got == -1).sum() >= (exact == -1).sum()
     assert cell_clusters(np.zeros((0, 3)), 0.25, 3).size == 0
+
+
+def test_background_cell_table_dense_and_searched_agree():
+    from sprintblur.live.stream import _CellTable, _cells, _pack
+
+    rng = np.random.default_rng(2)
+    pts = rng.uniform(-3, 3, (4000, 3))
+    cells, ok = _cells(pts, 0.15)
+    keys = np.unique(_pack(cells[:1500]))
+    query, qok = _cells(rng.uniform(-4, 4, (20000, 3)), 0.15)
+    for dilate in (False, True):
+        dense, searched = _CellTable(keys, dilate), _CellTable(keys, dilate, max_cells=1)
+        assert dense.table is not None and searched.table is None
+        a, b = dense.contains(query, qok), searched.contains(query, qok)
+        assert np.array_equal(a, b) and 0 < a.sum() < a.size
+    assert _CellTable(keys).contains(cells[:1500], ok[:1500]).all()
+    assert not _CellTable(np.zeros(0, np.int64)).contains(query, qok).any()
