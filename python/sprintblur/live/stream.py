@@ -205,7 +205,7 @@ def fit_sprint_curve(t, d, frame_duration, start=None) -> DisplacementCurve:
     x = None
     if start is not None:
         x = _refine(t, d, frame_duration, np.clip(np.asarray(start, float), lower, upper), lower, upper)
-        if x is not None and ((x[:2] <= lower[:2]) | (x >= upper)).any():
+        if x is not None and (((x[:2] <= lower[:2]) | (x[:2] >= upper[:2])).any() or x[2] >= upper[2]):
             # v_max or tau on a bound (t_start at its lower one is a runner long under way): the
             # cost may have another minimum, the cold guess must reach the same one.
             y = _refine(t, d, frame_duration, np.clip(cold, lower, upper), lower, upper)
