@@ -98,8 +98,11 @@ bool grid_mean_knn_distances(CloudView cloud, std::size_t neighbours, bool skip_
   const std::size_t n = cloud.size;
   // Cells with about 16 k points in the 3x3x3 around each point: large enough that almost every
   // point's k nearest lie within its clearance (measured on runner frames: 12-16 k is fastest).
-  const UniformGrid grid = knn_grid(cloud, 16.0 * static_cast<double>(neighbours));
-  if (!grid.usable()) return false;
+  const double target = 16.0 * static_cast<double>(neighbours);
+  const UniformGrid grid = knn_grid(cloud, target);
+  // Points piled up far beyond the rest (many duplicates, say) would make the cells around them
+  // hold most of the cloud: the kd-tree stays O(n log n) there.
+  if (!grid.usable() || mean_candidates(grid) > 4.0 * target) return false;
   out.assign(n, 0.0);
   const double* X = grid.x();
   const double* Y = grid.y();

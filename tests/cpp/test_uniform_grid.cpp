@@ -127,6 +127,14 @@ TEST_CASE("grid SOR equals the kd-tree SOR bit for bit", "[grid][sor]") {
   CHECK(one.mean_distance == four.mean_distance);
   CHECK(one.mean_distance == tree.mean_distance);
   CHECK(one.keep == tree.keep);
+  // Most of a cloud on one spot (the kd-tree's case) and a whole cloud on one spot.
+  Cloud piled = sheet(3000, 10);
+  for (std::size_t i = 0; i < 2000; ++i) piled.insert(piled.end(), {20.1, 0.0, 0.9});
+  CHECK(statistical_outlier_removal(view(piled), 10, 2.0, SorDefinition::Pcl).mean_distance ==
+        statistical_outlier_removal(NeighborIndex(view(piled)), 10, 2.0, SorDefinition::Pcl).mean_distance);
+  Cloud same(3 * 500, 1.5);
+  CHECK(statistical_outlier_removal(view(same), 10, 2.0, SorDefinition::Open3d).keep ==
+        statistical_outlier_removal(NeighborIndex(view(same)), 10, 2.0, SorDefinition::Open3d).keep);
 }
 
 TEST_CASE("grid correction equals brute force and the kd-tree path", "[grid][correction]") {
