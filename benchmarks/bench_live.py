@@ -74,7 +74,7 @@ def one_core(rate=1.0, path=None, drain_s=0.01):
     job.add_packets([b for b, _ in batch], step, [w for _, w in batch])
     job.finish()
     cpu = time.process_time() - cpu0
-    steady = [f for f in job.frames if not f.held]
+    steady = [f for f in job.frames if not f.held and not f.at_end]
     lat = np.array([1e3 * f.latency_s for f in steady])
     # The backlog of the background model and the frames held for it: frames until the latency is
     # back under 100 ms, and the latency after that.
@@ -108,7 +108,7 @@ def live(rates):
                         "--rate", str(rate)], check=True, stdout=subprocess.DEVNULL, timeout=120)
         lv.wait(timeout=120)
         summ = json.load(open(os.path.join(out, "summary.json")))
-        keys = ("packets", "lost_packets", "frames", "frames_held", "latency_ms_p50", "latency_ms_p99",
+        keys = ("packets", "lost_packets", "frames", "frames_held", "frames_at_end", "latency_ms_p50", "latency_ms_p99",
                 "latency_ms_max", "cpu_share", "process_cpu_seconds", "seconds")
         print(json.dumps({"rate": rate, **{k: summ[k] for k in keys}}))
         shutil.rmtree(out, ignore_errors=True)

@@ -207,6 +207,8 @@ def test_correct_streaming_writes_what_the_stream_job_gives(tmp_path, packets):
     assert names == [f"frame_{f.index:05d}.npz" for f in job.frames]
     for f in job.frames[::10]:
         assert np.array_equal(np.load(out / f"frame_{f.index:05d}.npz")["points"], f.points)
+    # Only what the end of the stream closed is marked so (its latency is the wait for the end).
+    assert job.frames[-1].at_end and 1 <= sum(f.at_end for f in job.frames) <= 2
 
 
 def test_correct_streaming_refuses_what_is_not_lvx_v1(tmp_path):

@@ -249,7 +249,9 @@ class LiveSession:
         if frames:
             write_table(os.path.join(self.out, FRAMES_DIR, "frames"), job.parameters(),
                         extra={"method": self.cfg.method, "format": self.opt.frame_format})
-        steady = [1e3 * f.latency_s for f in frames if not f.held]
+        # Frames held for the background or the first window wait by design; frames closed when the
+        # stream ended waited for it to end (no later packet showed them complete): both apart.
+        steady = [1e3 * f.latency_s for f in frames if not f.held and not f.at_end]
         allv = [1e3 * f.latency_s for f in frames]
 
         def pct(v, q):
@@ -261,7 +263,8 @@ class LiveSession:
             "duplicate_packets": s.duplicates, "reordered_packets": s.reordered, "late_packets": job.late,
             "restarts": s.restarts, "imu_packets": s.imu,
             "frames": len(frames), "frames_closed": job.frames_closed, "frames_without_runner": job.frames_without_runner,
-            "frames_held": sum(f.held for f in frames), "frame_write_errors": self.write_errors,
+            "frames_held": sum(f.held for f in frames), "frames_at_end": sum(f.at_end for f in frames),
+            "frame_write_errors": self.write_errors,
             "latency_ms_p50": pct(steady, 50), "latency_ms_p99": pct(steady, 99), "latency_ms_max": max(steady, default=None),
             "latency_ms_p99_all_frames": pct(allv, 99),
             "top_speed_m_s": float(np.nanmax([f.speed for f in frames])) if any(np.isfinite(f.speed) for f in frames) else None,

@@ -98,6 +98,7 @@ class StreamFrame:
     speed: float                 # m/s from the last two centroids (NaN for the first)
     latency_s: float = float("nan")
     held: bool = False           # waited for the background model or the first window
+    at_end: bool = False         # closed when the stream ended (no later packet showed it complete)
 
     @property
     def n_out(self) -> int:
@@ -439,6 +440,7 @@ class StreamJob:
         self._watermark = None
         self._t0_ns = None               # ns of the first packet ever: times are seconds from it
         self._clock_offset = math.inf    # min(wall - sensor) over packets: sensor time -> wall time
+        self._finishing = False
         self._reset_track()
         if self.cfg.chain.curve == "sprint" or self.cfg.method in DESKEW_METHODS:
             import scipy.optimize  # noqa: F401  (about 1 s: paid here, not at the first runner frame)
@@ -538,6 +540,7 @@ class StreamJob:
 
     def finish(self) -> list:
         """Close every open frame and emit what is held; returns all frames."""
+        self._finishing = True
         self._close_all()
         if self.background is None and not self._learner.empty:
             self._learn_background()
@@ -691,7 +694,7 @@ class StreamJob:
                 speed = float(abs(cen[i, 0] - cen[i - 1, 0]) / (t_ref[i] - t_ref[i - 1]))
             sf = StreamFrame(int(fr.index), float(fr.t_ref), np.asarray(out, dtype=np.float64), float(r_t[i]),
                              float(y_t[i]), float(z_t[i]), len(fr.points), int(keep.sum()), cen[i], head[i], speed,
-                             held=held or len(self._pending) > 1)
+                             held=held or len(self._pending) > 1, at_end=self._finishing)
             sf.latency_s = self.clock() - end_wall
             self.frames.append(sf)
             if self.on_frame is not None:
