@@ -84,7 +84,8 @@ def one_core(rate=1.0, path=None, drain_s=0.01):
                       "steady_frames": int(lat.size), "latency_ms_p50": float(np.percentile(lat, 50)),
                       "latency_ms_p99": float(np.percentile(lat, 99)), "latency_ms_max": float(lat.max()),
                       "catch_up_frames": back,
-                      "latency_ms_p99_after_catch_up": float(np.percentile(lat[back:], 99)) if back < lat.size else None,
+                      "latency_ms_p99_after_catch_up":
+                          float(np.percentile(lat[back:], 99)) if back < lat.size else None,
                       "cpu_s": cpu, "wall_s_at_rate": span, "core_share": cpu / span,
                       "load_average_1min": os.getloadavg()[0]}))
 

@@ -200,9 +200,6 @@ def fit_sprint_curve(t, d, frame_duration, start=None) -> DisplacementCurve:
     lower = np.array([0.0, 0.05, float(t.min()) - max(span, 1.0)])
     upper = np.array([max(4.0 * top, 1.0), 20.0, float(t.max())])
     cold = np.array([max(top, 0.1), 1.2, float(t.min()) - 0.05])
-    def cost(p):
-        return float(np.sum((_sprint_terms(t, frame_duration, *p)[0] - d) ** 2))
-
     x = None
     if start is not None:
         x = _refine(t, d, frame_duration, np.clip(np.asarray(start, float), lower, upper), lower, upper)
