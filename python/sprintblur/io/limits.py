@@ -8,8 +8,11 @@ they allocate or inflate:
 * ``max_bytes`` (default 256 MiB): the decompressed size of any one compressed part
   (an NPZ member, a PCD compressed block, LAZ point records, a zstd-compressed bag file,
   chunk or message).
-* ``max_points`` (default 10 million, about 40 s of a Tele-15): the points of one
-  recording read whole. ``iter_chunks`` holds one chunk at a time and applies it to a chunk.
+* ``max_points`` (default 10 million): the points of one recording read whole from a format
+  whose header announces the count (PCD, PLY, NPY/NPZ, LAS/LAZ, text, bags). ``iter_chunks``
+  holds one chunk at a time and applies it to a chunk. LVX and LVX2 are exempt: their points
+  are records the file itself holds, so a 60 s Tele-15 recording (14.4 million points) reads
+  whole, and a small file cannot hold many.
 
 A point costs about 75 bytes while it is read (the float64 result plus the decoded records),
 and a reader holds at most one budget of decompressed bytes beside its result, so with the

@@ -169,7 +169,7 @@ def _decode(f, ix, sel, origin, point_interval_ns, limits) -> PointRecording:
     counts = (hdr["length"][sel] // _SIZES[hdr["data_type"][sel]]).astype(np.int64)
     starts = np.concatenate([[0], np.cumsum(counts)])
     n = int(starts[-1])
-    limits.check_points(path, "the LVX2 data read", n)
+    # No point budget: every point is a record the file holds (see lvx_reader._decode).
     points = np.empty((n, 3), np.float64)
     time_ns = np.empty(n, np.int64)
     refl = np.empty(n, np.uint8)

@@ -274,8 +274,8 @@ def _decode(f, index: LvxIndex, packages, origin_ns, point_interval_ns, imu=True
     counts = _points_per_package(gen)[types]
     starts = np.concatenate([[0], np.cumsum(counts)])
     n = int(starts[-1])
-    if limits is not None:
-        limits.check_points(index.path, "the LVX data read", n)
+    # No point budget here: every point is a record the file holds (14 bytes or more each), so
+    # the result grows with the file itself, and a long recording is read whole as the user asked.
     points = np.empty((n, 3), np.float64)
     time_ns = np.empty(n, np.int64)
     refl = np.empty(n, np.uint8)
