@@ -105,6 +105,23 @@ def clean_leftovers(path) -> list:
     return removed
 
 
+def _place(staged: str, path: str, overwrite: bool) -> None:
+    """Move a finished file to ``path``: replacing only with ``overwrite``, and never a target
+    that appeared while it was written."""
+    if overwrite:
+        os.replace(staged, path)
+        return
+    try:
+        os.link(staged, path)        # fails if the target appeared meanwhile
+    except FileExistsError:
+        raise FileExistsError(f"{path} exists; pass overwrite=True to replace it") from None
+    except OSError:
+        # Filesystems without hard links: a checked replace.
+        if os.path.lexists(path):
+            raise FileExistsError(f"{path} exists; pass overwrite=True to replace it") from None
+        os.replace(staged, path)
+
+
 @contextlib.contextmanager
 def atomic_path(path, overwrite: bool = False, protect=()):
     """Yield a temporary path in the target's directory; on success it becomes ``path``."""
@@ -118,18 +135,7 @@ def atomic_path(path, overwrite: bool = False, protect=()):
     try:
         yield tmp
         os.chmod(tmp, _default_mode())
-        if overwrite:
-            os.replace(tmp, path)
-        else:
-            try:
-                os.link(tmp, path)        # fails if the target appeared meanwhile
-            except FileExistsError:
-                raise FileExistsError(f"{path} exists; pass overwrite=True to replace it") from None
-            except OSError:
-                # Filesystems without hard links: fall back to a checked replace.
-                if os.path.lexists(path):
-                    raise FileExistsError(f"{path} exists; pass overwrite=True to replace it") from None
-                os.replace(tmp, path)
+        _place(tmp, path, overwrite)
     finally:
         if os.path.lexists(tmp):
             os.unlink(tmp)
@@ -302,18 +308,8 @@ def output_files(paths, overwrite: bool = False, protect=()):
         done = []
         try:
             for s, p in zip(staged, paths):
-                if overwrite:
-                    os.replace(s, p)
-                else:
-                    try:
-                        os.link(s, p)     # fails if the target appeared meanwhile
-                    except FileExistsError:
-                        raise FileExistsError(f"{p} exists; pass overwrite=True to replace it") from None
-                    except OSError:
-                        # Filesystems without hard links: a checked replace.
-                        if os.path.lexists(p):
-                            raise FileExistsError(f"{p} exists; pass overwrite=True to replace it") from None
-                        os.replace(s, p)
+                _place(s, p, overwrite)
+                if not overwrite:
                     done.append(p)
         except BaseException:
             for p in done:      # new files of this set only: nothing that existed before

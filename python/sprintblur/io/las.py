@@ -8,6 +8,7 @@ backend (``pip install lazrs``).
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import struct
 
@@ -238,27 +239,11 @@ def _check_layered_chunks(path, head, point_offset, table, laszip: bytes):
             pos, left, i = end, left - count, i + 1
 
 
-def read_las(path, *, max_points=None, limits=None) -> PointRecording:
-    """Read a LAS/LAZ file (all points, or the first ``max_points``); limits: the reading budget
-    (``sprintblur.io.limits``), checked against the header's point count before reading."""
-    laspy = _laspy()
-    path = os.fspath(path)
-    limits = resolve(limits)
-    max_points = options.count("max_points", max_points)
-    check_header(path)
+@contextlib.contextmanager
+def _refused_as_value_error(laspy, path):
+    """Every failure of laspy or its LAZ backend on this file as one ValueError naming it."""
     try:
-        with laspy.open(path) as reader:
-            h = reader.header
-            if h.are_points_compressed:
-                _check_laz(laspy, path)
-            n = int(h.point_count)
-            take = n if max_points is None else min(n, max_points)
-            _check_count(path, h, take, limits)
-            pts = reader.read_points(take)
-            if len(pts) != take:
-                raise ValueError(f"{path}: LAS header announces {n} points but only {len(pts)} could be read (truncated?)")
-            meta = {"limited_to_max_points": int(max_points)} if max_points is not None and take < n else {}
-            return _to_recording(path, pts, h, meta)
+        yield
     except ValueError as e:
         if str(e).startswith(path):
             raise
@@ -272,6 +257,28 @@ def read_las(path, *, max_points=None, limits=None) -> PointRecording:
         raise ValueError(f"{path}: cannot read LAZ (the LAZ backend failed: {e})") from None
 
 
+def read_las(path, *, max_points=None, limits=None) -> PointRecording:
+    """Read a LAS/LAZ file (all points, or the first ``max_points``); limits: the reading budget
+    (``sprintblur.io.limits``), checked against the header's point count before reading."""
+    laspy = _laspy()
+    path = os.fspath(path)
+    limits = resolve(limits)
+    max_points = options.count("max_points", max_points)
+    check_header(path)
+    with _refused_as_value_error(laspy, path), laspy.open(path) as reader:
+        h = reader.header
+        if h.are_points_compressed:
+            _check_laz(laspy, path)
+        n = int(h.point_count)
+        take = n if max_points is None else min(n, max_points)
+        _check_count(path, h, take, limits)
+        pts = reader.read_points(take)
+        if len(pts) != take:
+            raise ValueError(f"{path}: LAS header announces {n} points but only {len(pts)} could be read (truncated?)")
+        meta = {"limited_to_max_points": int(max_points)} if max_points is not None and take < n else {}
+        return _to_recording(path, pts, h, meta)
+
+
 def iter_las(path, *, chunk_points: int = 1_000_000, limits=None):
     """Yield the file ``chunk_points`` points at a time (laspy's chunk iterator); the budget applies
     to a chunk."""
@@ -280,30 +287,19 @@ def iter_las(path, *, chunk_points: int = 1_000_000, limits=None):
     limits = resolve(limits)
     chunk_points = options.count("chunk_points", chunk_points, allow_none=False, minimum=1)
     check_header(path)
-    try:
-        with laspy.open(path) as reader:
-            h = reader.header
-            if h.are_points_compressed:
-                _check_laz(laspy, path)
-            _check_count(path, h, min(int(h.point_count), chunk_points), limits)
-            total = 0
-            for pts in reader.chunk_iterator(chunk_points):
-                total += len(pts)
-                if total > h.point_count:
-                    raise ValueError(f"{path}: LAS data holds more points than the header's {h.point_count}")
-                yield _to_recording(path, pts, h, {})
-            if total != h.point_count:
-                raise ValueError(f"{path}: LAS header announces {h.point_count} points, {total} read")
-    except ValueError as e:
-        if str(e).startswith(path):
-            raise
-        raise ValueError(f"{path}: cannot read LAS/LAZ ({e})") from None
-    except _errors(laspy) as e:
-        raise ValueError(f"{path}: cannot read LAS/LAZ ({type(e).__name__}: {e})") from None
-    except BaseException as e:
-        if not _is_backend_panic(e):
-            raise
-        raise ValueError(f"{path}: cannot read LAZ (the LAZ backend failed: {e})") from None
+    with _refused_as_value_error(laspy, path), laspy.open(path) as reader:
+        h = reader.header
+        if h.are_points_compressed:
+            _check_laz(laspy, path)
+        _check_count(path, h, min(int(h.point_count), chunk_points), limits)
+        total = 0
+        for pts in reader.chunk_iterator(chunk_points):
+            total += len(pts)
+            if total > h.point_count:
+                raise ValueError(f"{path}: LAS data holds more points than the header's {h.point_count}")
+            yield _to_recording(path, pts, h, {})
+        if total != h.point_count:
+            raise ValueError(f"{path}: LAS header announces {h.point_count} points, {total} read")
 
 
 def write_las(path, columns: dict, *, scale: float = 1e-4, compress=None):
