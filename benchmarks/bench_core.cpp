@@ -101,17 +101,17 @@ int main(int argc, char** argv) {
     const double inf = std::numeric_limits<double>::infinity();
     // The chain's per-frame work: SOR, then the correction on the inliers.
     auto chain = [&](bool grid) {
-      SorResult s = grid ? statistical_outlier_removal(view, 10, 2.0, SorDefinition::Pcl, 1)
-                         : statistical_outlier_removal(NeighborIndex(view), 10, 2.0, SorDefinition::Pcl, 1);
+      if (grid) {  // ours: the combined entry point
+        sor_then_correct(view, 10, 2.0, SorDefinition::Pcl, {r, yt, zt}, 1);
+        return;
+      }
+      SorResult s = statistical_outlier_removal(NeighborIndex(view), 10, 2.0, SorDefinition::Pcl, 1);
       std::vector<double> kept;
       kept.reserve(cloud.size());
       for (std::size_t i = 0; i < n; ++i)
         if (s.keep[i]) kept.insert(kept.end(), cloud.begin() + 3 * i, cloud.begin() + 3 * i + 3);
       const CloudView inliers{kept.data(), kept.size() / 3};
-      if (grid)
-        constrained_centroid(inliers, {r, yt, zt}, out.data(), nullptr, 1);
-      else
-        constrained_centroid_kdtree(inliers, {r, yt, zt}, out.data(), nullptr, 1);
+      constrained_centroid_kdtree(inliers, {r, yt, zt}, out.data(), nullptr, 1);
     };
     const std::vector<double> t = median_ms(reps, {
         [&] { statistical_outlier_removal(view, 10, 2.0, SorDefinition::Pcl, 1); },

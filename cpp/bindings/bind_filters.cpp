@@ -278,6 +278,31 @@ py::list correct_batch(const py::object& frames_obj, const py::object& r_obj, co
   return result;
 }
 
+py::tuple sor_correct_single(const py::object& points_obj, const py::object& k_obj, const py::object& ratio_obj,
+                             const py::object& definition, const py::object& r_t, const py::object& y_t,
+                             const py::object& z_t, const py::object& threads_obj) {
+  const SorDefinition def = parse_definition(definition);
+  const PointsArray points = points_arg(points_obj, "points");
+  CloudView cloud = view_points(points);
+  const int k = sor_k(k_obj);
+  const double std_ratio = real_arg(ratio_obj, "std_ratio");
+  const CorrectionRegion region{real_arg(r_t, "r_t"), real_arg(y_t, "y_t"), real_arg(z_t, "z_t")};
+  const int threads = threads_arg(threads_obj);
+  validate_region(region);
+  SorCorrection r;
+  {
+    py::gil_scoped_release release;
+    r = sor_then_correct(cloud, k, std_ratio, def, region, threads);
+  }
+  py::array_t<bool> keep(r.sor.keep.size());
+  std::copy(r.sor.keep.begin(), r.sor.keep.end(), keep.mutable_data());
+  py::array_t<double> out({r.counts.size(), std::size_t{3}});
+  std::copy(r.corrected.begin(), r.corrected.end(), out.mutable_data());
+  py::array_t<std::uint32_t> counts(r.counts.size());
+  std::copy(r.counts.begin(), r.counts.end(), counts.mutable_data());
+  return py::make_tuple(keep, out, counts);
+}
+
 py::array_t<bool> pcl_sor(const py::object& points_obj, const py::object& k_obj, const py::object& ratio_obj) {
   const PointsArray points = points_arg(points_obj, "points");
   CloudView cloud = view_points(points);
@@ -330,6 +355,10 @@ void bind_filters(py::module_& m) {
   m.def("constrained_centroid_batch", &correct_batch, py::arg("frames"), py::arg("r_t"),
         py::arg("y_t"), py::arg("z_t"), py::arg("threads") = 0,
         "constrained_centroid on many frames, in parallel over frames");
+  m.def("sor_then_correct", &sor_correct_single, py::arg("points"), py::arg("k"), py::arg("std_ratio"),
+        py::arg("definition"), py::arg("r_t"), py::arg("y_t"), py::arg("z_t"), py::arg("threads") = 1,
+        "SOR, then constrained_centroid on the inliers with a known region: (keep mask, corrected "
+        "inliers, neighbour count per inlier)");
   m.def("pcl_statistical_outlier_mask", &pcl_sor, py::arg("points"), py::arg("k"),
         py::arg("std_ratio"), "keep mask of PCL's own pcl::StatisticalOutlierRemoval (float cloud)");
 }

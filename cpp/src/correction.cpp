@@ -183,4 +183,20 @@ void constrained_centroid_kdtree(CloudView cloud, const CorrectionRegion& region
   });
 }
 
+SorCorrection sor_then_correct(CloudView cloud, int k, double std_ratio, SorDefinition definition,
+                               const CorrectionRegion& region, int threads) {
+  validate_region(region);
+  SorCorrection result;
+  result.sor = statistical_outlier_removal(cloud, k, std_ratio, definition, threads);
+  std::vector<double> kept;
+  kept.reserve(3 * cloud.size);
+  for (std::size_t i = 0; i < result.sor.keep.size(); ++i)
+    if (result.sor.keep[i]) kept.insert(kept.end(), cloud.point(i), cloud.point(i) + 3);
+  const std::size_t n = kept.size() / 3;
+  result.corrected.resize(kept.size());
+  result.counts.resize(n);
+  constrained_centroid(CloudView{kept.data(), n}, region, result.corrected.data(), result.counts.data(), threads);
+  return result;
+}
+
 }  // namespace sprintblur

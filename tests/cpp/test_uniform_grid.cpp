@@ -187,3 +187,22 @@ TEST_CASE("grid clustering gives the kd-tree's labels", "[grid][clustering]") {
     }
   }
 }
+
+TEST_CASE("sor_then_correct equals SOR and then the correction of the inliers", "[grid][sor][correction]") {
+  for (const Cloud& c : {sheet(2500, 11), clusters_with_outliers(1200, 12)}) {
+    const SorCorrection both = sor_then_correct(view(c), 10, 2.0, SorDefinition::Pcl, {0.4, 0.05, 0.05});
+    const SorResult sor = statistical_outlier_removal(view(c), 10, 2.0, SorDefinition::Pcl);
+    CHECK(both.sor.keep == sor.keep);
+    Cloud kept;
+    for (std::size_t i = 0; i < sor.keep.size(); ++i)
+      if (sor.keep[i]) kept.insert(kept.end(), c.begin() + 3 * i, c.begin() + 3 * i + 3);
+    std::vector<double> out(kept.size());
+    std::vector<std::uint32_t> counts(kept.size() / 3);
+    constrained_centroid(view(kept), {0.4, 0.05, 0.05}, out.data(), counts.data());
+    CHECK(both.corrected == out);
+    CHECK(both.counts == counts);
+  }
+  Cloud c = gaussian(30, 13);
+  CHECK_THROWS_AS(sor_then_correct(view(c), 10, 2.0, SorDefinition::Pcl, {-1.0, 0.05, 0.05}), std::invalid_argument);
+  CHECK_THROWS_AS(sor_then_correct(view(c), 40, 2.0, SorDefinition::Pcl, {0.4, 0.05, 0.05}), std::invalid_argument);
+}

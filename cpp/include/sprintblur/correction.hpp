@@ -6,9 +6,11 @@
 // y and z limits this is the previous method (the sphere alone).
 #include <cstddef>
 #include <cstdint>
+#include <vector>
 
 #include "sprintblur/cloud.hpp"
 #include "sprintblur/neighbor_index.hpp"
+#include "sprintblur/outlier_removal.hpp"
 
 namespace sprintblur {
 
@@ -38,5 +40,16 @@ void constrained_centroid(CloudView cloud, const CorrectionRegion& region, doubl
 // point (the same neighbour sets; the sums in another order, so equal to about 1e-15 relative).
 void constrained_centroid_kdtree(CloudView cloud, const CorrectionRegion& region, double* out,
                                  std::uint32_t* neighbour_counts = nullptr, int threads = 1);
+
+// One frame's SOR, then the correction of its inliers with a region known beforehand, in one
+// call: `corrected` and `counts` hold the inliers (in their order in the cloud), exactly as
+// constrained_centroid on the cloud's kept points would give them.
+struct SorCorrection {
+  SorResult sor;
+  std::vector<double> corrected;       // inliers x 3, row-major
+  std::vector<std::uint32_t> counts;  // per inlier
+};
+SorCorrection sor_then_correct(CloudView cloud, int k, double std_ratio, SorDefinition definition,
+                               const CorrectionRegion& region, int threads = 1);
 
 }  // namespace sprintblur
