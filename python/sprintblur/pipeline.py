@@ -100,7 +100,10 @@ def process_sequence(points, times, method: str = "proposed", config: Optional[C
     """Run the chain on a stream of the runner's points with per-point times (seconds)."""
     config = config or ChainConfig()
     t_start = time.perf_counter()
-    frames = split_frames(points, times, config.frame_duration, t0=t0, n_frames=n_frames)
+    # Frames too sparse for SOR are dropped anyway when drop_sparse_frames is set: then empty ones
+    # are never made, and a pause in the stream costs nothing (frame indices keep their place).
+    frames = split_frames(points, times, config.frame_duration, t0=t0, n_frames=n_frames,
+                          keep_empty=not config.drop_sparse_frames)
     split_s = time.perf_counter() - t_start
     result = process_frames(frames, [f.t_ref for f in frames], method, config)
     result.timings = {"split": split_s, **result.timings}

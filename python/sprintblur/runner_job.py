@@ -40,7 +40,7 @@ def run_chain(points_track, times, methods: Sequence[str], config: Optional[Chai
     pts = np.asarray(points_track, dtype=np.float64)
     t = np.asarray(times, dtype=np.float64)
     _check_times(t, config.frame_duration)
-    notes = []
+    notes = _gap_notes(t)
     found = None
     with Progress("chain", len(methods) + (1 if extract else 0)) as bar:
         if extract:
@@ -62,6 +62,19 @@ def run_chain(points_track, times, methods: Sequence[str], config: Optional[Chai
         raise ValueError("implausible runner track: " + "; ".join(warnings) +
                          " (check_plausible=False / --allow-implausible to go on anyway)")
     return JobResult(pts, t, results, found, notes=notes + [f"warning: {w}" for w in warnings], warnings=warnings)
+
+
+def _gap_notes(t: np.ndarray, long_gap: float = 1.0) -> list:
+    """A note for a pause in the stream: frames are cut around it, but the user should know."""
+    if t.size < 2:
+        return []
+    gaps = np.diff(np.sort(t) if np.any(np.diff(t) < 0) else t)
+    i = int(np.argmax(gaps))
+    if gaps[i] <= long_gap:
+        return []
+    return [f"warning: the times jump by {gaps[i]:.6g} s after {float(t[i] - t.min()):.3f} s into the recording "
+            f"({int(np.count_nonzero(gaps > long_gap))} gap(s) over {long_gap:g} s): a stray timestamp or a pause "
+            f"of the sensor; frames are cut around it"]
 
 
 def _check_times(t: np.ndarray, frame_duration: float) -> None:

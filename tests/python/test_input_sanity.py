@@ -211,3 +211,11 @@ def test_the_default_recording_is_plausible():
     sim = default_recording()
     job = run_chain(sim.points_track(), sim.times, ["proposed"])
     assert job.warnings == []
+
+
+def test_a_stray_package_days_later_is_noted_and_cut_around():
+    pts, t = runner_stream(duration=2.0, points_at_10m=20000)
+    pts = np.r_[pts, pts[-5:] + [100.0, 0.0, 0.0]]
+    t = np.r_[t, t[-1] + 11.6 * 86400 + np.arange(5) * 1e-6]
+    job = run_chain(pts, t, ["proposed"], extract=False, config=sprintblur.ChainConfig(drop_sparse_frames=True))
+    assert any("times jump by 1.00224e+06 s" in n for n in job.notes)
