@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <mutex>
 #include <stdexcept>
 #include <string>
 
@@ -90,7 +91,8 @@ UniformGrid knn_grid(CloudView cloud, double target) {
 // rounding) are kept without a branch, first only those within a guess from the previous point
 // (cheaper to pick from) if k of them are; when at least k are kept, the k nearest of the whole
 // cloud are among them and are picked by insertion into a sorted array. Otherwise (a sparse
-// neighbourhood) the point's cells are widened until its k-th distance is within the clearance.
+// neighbourhood) the point's cells are widened once to 5x5x5, and a point whose k-th distance is
+// still beyond their clearance is looked up in a kd-tree, built only when there is one.
 // The k smallest distances are then the kd-tree's, bit for bit.
 // Returns false when no grid can be built (the caller uses the kd-tree).
 bool grid_mean_knn_distances(CloudView cloud, std::size_t neighbours, bool skip_self, std::size_t divisor,
@@ -115,7 +117,10 @@ bool grid_mean_knn_distances(CloudView cloud, std::size_t neighbours, bool skip_
   double margin[3];
   for (int a = 0; a < 3; ++a) margin[a] = 1e-9 * grid.cell_size(a) + 1e-12 * grid.extent();
   const double margin_max = std::max(margin[0], std::max(margin[1], margin[2]));
+  std::vector<std::size_t> far_points;
+  std::mutex far_mutex;
   parallel_for(cells.size(), n >= 4096 ? threads : 1, 64, [&](std::size_t begin, std::size_t end) {
+    std::vector<std::size_t> far;
     std::vector<double> best(neighbours), d2, near;
     std::vector<std::pair<std::uint32_t, std::uint32_t>> runs, wide;
     auto gather = [&](const UniformGrid::Cell& cell, std::int64_t R,
@@ -210,12 +215,15 @@ bool grid_mean_knn_distances(CloudView cloud, std::size_t neighbours, bool skip_
           if (kept >= neighbours) {
             found = select(near.data(), kept);
           } else {
-            for (std::int64_t R = 2;; ++R) {
-              const std::size_t mw = gather(cell, R, wide);
-              distances(q, wide);
-              found = select(d2.data(), mw);
-              const double gap = clearance(cell, R, q);
-              if (gap == inf || (found == neighbours && best[neighbours - 1] <= gap * gap)) break;
+            // Once the 5x5x5 cells; a point still further from its k-th neighbour (an outlier,
+            // far from the rest) is left to the kd-tree, which does not grow with the distance.
+            const std::size_t mw = gather(cell, 2, wide);
+            distances(q, wide);
+            found = select(d2.data(), mw);
+            const double gap = clearance(cell, 2, q);
+            if (!(gap == inf || (found == neighbours && best[neighbours - 1] <= gap * gap))) {
+              far.push_back(order[p]);
+              continue;
             }
           }
         }
@@ -225,7 +233,25 @@ bool grid_mean_knn_distances(CloudView cloud, std::size_t neighbours, bool skip_
         out[order[p]] = sum / static_cast<double>(divisor);
       }
     }
+    std::lock_guard<std::mutex> lock(far_mutex);
+    far_points.insert(far_points.end(), far.begin(), far.end());
   });
+  if (!far_points.empty()) {
+    const NeighborIndex index(cloud);
+    std::sort(far_points.begin(), far_points.end());  // (the order does not change any result)
+    parallel_for(far_points.size(), far_points.size() >= 256 ? threads : 1, 128,
+                 [&](std::size_t begin, std::size_t end) {
+                   std::vector<std::size_t> idx(neighbours);
+                   std::vector<double> dist(neighbours);
+                   for (std::size_t f = begin; f < end; ++f) {
+                     const std::size_t i = far_points[f];
+                     const std::size_t found = index.knn(cloud.point(i), neighbours, idx.data(), dist.data());
+                     double sum = 0.0;
+                     for (std::size_t j = skip_self ? 1 : 0; j < found; ++j) sum += std::sqrt(dist[j]);
+                     out[i] = sum / static_cast<double>(divisor);
+                   }
+                 });
+  }
   return true;
 }
 
