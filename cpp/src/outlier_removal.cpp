@@ -78,6 +78,7 @@ UniformGrid knn_grid(CloudView cloud, double target) {
       edge *= 4.0;
       continue;
     }
+    if (!grid.dense()) return grid;  // refused by the caller: no use refining it
     const double ratio = target / mean_candidates(grid);
     if (round >= 3 || (ratio > 0.7 && ratio < 1.4)) return grid;
     edge *= std::min(4.0, std::max(0.25, std::sqrt(ratio)));
@@ -104,7 +105,8 @@ bool grid_mean_knn_distances(CloudView cloud, std::size_t neighbours, bool skip_
   const UniformGrid grid = knn_grid(cloud, target);
   // Points piled up far beyond the rest (many duplicates, say) would make the cells around them
   // hold most of the cloud: the kd-tree stays O(n log n) there.
-  if (!grid.usable() || mean_candidates(grid) > 4.0 * target) return false;
+  // A scene far larger than its cells (rows found by binary search) is the kd-tree's case too.
+  if (!grid.usable() || !grid.dense() || mean_candidates(grid) > 4.0 * target) return false;
   out.assign(n, 0.0);
   const double* X = grid.x();
   const double* Y = grid.y();
@@ -319,7 +321,11 @@ SorResult statistical_outlier_removal(CloudView cloud, int k, double std_ratio, 
   const std::size_t kk = static_cast<std::size_t>(k);
   check_sor_size(n, kk, definition);
   const bool pcl = definition == SorDefinition::Pcl;
-  if (!grid_mean_knn_distances(cloud, pcl ? kk + 1 : kk, pcl, kk, threads, result.mean_distance)) {
+  const std::size_t neighbours = pcl ? kk + 1 : kk;
+  // The grid is faster for the k of the paper and its neighbourhood (k = 10, 11 points with the
+  // point itself: 1.2-1.4x on runner frames); for a much smaller or larger k the kd-tree is.
+  const bool grid_pays = neighbours >= 8 && neighbours <= 20;
+  if (!grid_pays || !grid_mean_knn_distances(cloud, neighbours, pcl, kk, threads, result.mean_distance)) {
     const NeighborIndex index(cloud);
     return statistical_outlier_removal(index, k, std_ratio, definition, threads);
   }

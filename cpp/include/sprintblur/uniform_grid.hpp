@@ -34,6 +34,8 @@ class UniformGrid {
   UniformGrid(CloudView cloud, const double reach[3]);
 
   bool usable() const { return usable_; }
+  // Rows found by a table lookup (else by a binary search over the occupied rows).
+  bool dense() const { return dense_; }
   std::size_t size() const { return n_; }
   // Position -> index of the point in the cloud.
   const std::vector<std::uint32_t>& order() const { return order_; }
