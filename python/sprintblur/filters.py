@@ -1,7 +1,7 @@
 """Per-frame filters: statistical outlier removal and the paper's constrained-centroid correction.
 
-The work is done in the C++ core (nanoflann kd-tree, GIL released); this module checks the
-input and restores the caller's dtype.
+The work is done in the C++ core (a uniform grid, or nanoflann's kd-tree where a grid does not
+fit; GIL released); this module checks the input and restores the caller's dtype.
 """
 from __future__ import annotations
 
