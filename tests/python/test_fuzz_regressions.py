@@ -23,6 +23,8 @@ WHAT = {
                              "arithmetic decoder): pyo3's PanicException, a BaseException",
     "laz_chunk_size.laz": "a LAZ chunk size of 4.3e9 points: the LAZ backend's buffer capacity overflowed and "
                           "the process aborted",
+    "laz_parallel_backend_memory.laz": "a LAS 1.4 LAZ file of 40 points (1.7 KB) with damaged chunk data: "
+                                       "laspy's parallel LAZ backend took 2 GB before failing",
     "laz_layer_sizes.laz": "a layered (LAS 1.4) LAZ chunk announcing 2.8e8 points and 21 GB of layers: "
                            "2.1 GB allocated by the LAZ backend before it failed",
 }
@@ -74,3 +76,16 @@ def test_the_harness_runs_every_seed_through_its_target(tmp_path):
                 t(f.read_bytes())
         finally:
             t.close()
+
+
+def test_the_parallel_laz_backend_finding_reads_in_little_memory():
+    """The file that made the parallel LAZ backend take 2 GB is read in a child process well under 1 GB."""
+    import subprocess
+    import sys
+
+    path = os.path.join(DATA, "laz_parallel_backend_memory.laz")
+    code = ("import resource, sys\nfrom sprintblur.io.read import read\n"
+            "try:\n    read(sys.argv[1])\nexcept ValueError:\n    pass\n"
+            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)")
+    out = subprocess.run([sys.executable, "-c", code, path], capture_output=True, text=True, check=True)
+    assert int(out.stdout.split()[-1]) < 500_000, out.stdout   # KB

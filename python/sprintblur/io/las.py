@@ -56,6 +56,15 @@ def _is_laz(path, header=None):
     return os.fspath(path).lower().endswith(".laz")
 
 
+def _laz_backend(laspy, path):
+    """The single-threaded LAZ backend: the parallel one sizes its buffers from damaged chunk data
+    (2 GB for a 1.7 KB file) where the sequential one reads the same file in 50 MB; and the chain
+    brings its own threads."""
+    if laspy.LazBackend.Lazrs.is_available():
+        return laspy.LazBackend.Lazrs
+    return None
+
+
 def _check_laz(laspy, path):
     if not laspy.LazBackend.detect_available():
         raise ValueError(f"{path}: LAZ (compressed LAS) needs a LAZ backend: pip install lazrs")
@@ -265,7 +274,7 @@ def read_las(path, *, max_points=None, limits=None) -> PointRecording:
     limits = resolve(limits)
     max_points = options.count("max_points", max_points)
     check_header(path)
-    with _refused_as_value_error(laspy, path), laspy.open(path) as reader:
+    with _refused_as_value_error(laspy, path), laspy.open(path, laz_backend=_laz_backend(laspy, path)) as reader:
         h = reader.header
         if h.are_points_compressed:
             _check_laz(laspy, path)
@@ -287,7 +296,7 @@ def iter_las(path, *, chunk_points: int = 1_000_000, limits=None):
     limits = resolve(limits)
     chunk_points = options.count("chunk_points", chunk_points, allow_none=False, minimum=1)
     check_header(path)
-    with _refused_as_value_error(laspy, path), laspy.open(path) as reader:
+    with _refused_as_value_error(laspy, path), laspy.open(path, laz_backend=_laz_backend(laspy, path)) as reader:
         h = reader.header
         if h.are_points_compressed:
             _check_laz(laspy, path)
