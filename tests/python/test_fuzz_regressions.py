@@ -84,8 +84,9 @@ def test_the_parallel_laz_backend_finding_reads_in_little_memory():
     import sys
 
     path = os.path.join(DATA, "laz_parallel_backend_memory.laz")
-    code = ("import resource, sys\nfrom sprintblur.io.read import read\n"
+    # VmHWM (this process image's peak), not ru_maxrss, which Linux carries over from pytest.
+    code = ("import sys\nfrom sprintblur.io.read import read\n"
             "try:\n    read(sys.argv[1])\nexcept ValueError:\n    pass\n"
-            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)")
+            "print([l for l in open('/proc/self/status') if l.startswith('VmHWM')][0].split()[1])")
     out = subprocess.run([sys.executable, "-c", code, path], capture_output=True, text=True, check=True)
     assert int(out.stdout.split()[-1]) < 500_000, out.stdout   # KB

@@ -31,7 +31,9 @@ def _refused(path, match, **kw):
 
 def _peak_rss_mb(code: str, env=None) -> tuple[float, str]:
     """Run ``code`` in a fresh interpreter; its peak resident memory (MB) and what it printed."""
-    prog = code + "\nimport resource\nprint('PEAK', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)\n"
+    # VmHWM, not ru_maxrss: Linux carries ru_maxrss over an exec from the parent (pytest's own peak).
+    prog = code + ("\nhwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')][0]"
+                   "\nprint('PEAK', int(hwm.split()[1]) / 1024)\n")
     out = subprocess.run([sys.executable, "-c", prog], capture_output=True, text=True, timeout=300,
                          env={**os.environ, **(env or {})})
     assert out.returncode == 0, out.stderr[-2000:]
