@@ -39,6 +39,7 @@ def test_classify_shapes_dtypes_and_probabilities(instrument):
     assert len(classes) == (40 if instrument == "lidar40" else 5)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("instrument", ["lidar40", "paper5"])
 def test_classify_deterministic_for_a_seed(instrument):
     frames = _frames()
