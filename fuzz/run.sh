@@ -24,7 +24,8 @@ status=0
 for fam in "${families[@]}"; do
     mkdir -p "$out/corpus/$fam"
     case $mode in
-        --short) budget=(-max_total_time="${FUZZ_SECONDS:-15}") ;;
+        # A fixed seed in the short mode: CI's pass is the same every time (FUZZ_SEED to vary it).
+        --short) budget=(-max_total_time="${FUZZ_SECONDS:-15}" -seed="${FUZZ_SEED:-1}") ;;
         --long) budget=(-runs="$runs" -max_total_time="${FUZZ_MAX_SECONDS:-0}") ;;
         *) echo "usage: $0 --short | --long [RUNS] [FAMILY...]" >&2; exit 2 ;;
     esac
