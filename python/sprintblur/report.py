@@ -130,6 +130,25 @@ def _fmt(v) -> str:
     return "" if v is None else str(v)
 
 
+def _instrument_section(tmp: Path, parts: list) -> None:
+    """The forty-class instrument's measured blur curve and figures, as shipped with its weights."""
+    import shutil
+
+    weights = Path(__file__).parent / "recognition" / "weights"
+    curve, measures = weights / "lidar40_blur_curve.png", weights / "lidar40_measures.json"
+    if not (curve.is_file() and measures.is_file()):
+        return
+    shutil.copyfile(curve, tmp / "lidar40_blur_curve.png")
+    m = json.loads(measures.read_text())["modelnet"]["lidar40"]
+    full, single = m.get("full", {}).get("overall"), m.get("single", {}).get("overall")
+    text = ("The forty-class instrument (lidar40, PointNet++ trained on single LiDAR-like views; see "
+            "MODEL_CARD_lidar40.md beside its weights): test accuracy "
+            + (f"{100 * full:.1f} % on full surfaces" if full is not None else "")
+            + (f", {100 * single:.1f} % on single views" if single is not None else "") + ".")
+    parts.insert(-1, "<h2>p(person) against speed, by the forty-class instrument</h2><p>" + html.escape(text)
+                 + "</p><img src='lidar40_blur_curve.png'>")
+
+
 def write_report(out_dir, results: Mapping, show_frames: Optional[Sequence[int]] = None,
                  tables: Optional[Mapping[str, Sequence[Mapping]]] = None, truth_frames: Optional[Sequence] = None,
                  notes: Sequence[str] = (), overwrite: bool = False, protect: Sequence = (),
@@ -189,6 +208,7 @@ def write_report(out_dir, results: Mapping, show_frames: Optional[Sequence[int]]
         parts.append("<h2>Parameters</h2><pre>" + html.escape(json.dumps(meta["config"], indent=2)) + "</pre>"
                      "<p>Fitted curve: " + html.escape(json.dumps(meta["curve"], default=float)) + "</p>"
                      "<p>Per-frame values: <a href='parameters.csv'>parameters.csv</a></p></body></html>")
+        _instrument_section(tmp, parts)
         if sprint is not None:
             from .sprint.profile_output import write_profile_files
 

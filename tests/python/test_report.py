@@ -20,11 +20,12 @@ def test_report_files(tmp_path, results):
                        tables={"Table I": [{"method": "proposed", "accuracy": 0.5}]}, notes=["a note"])
     names = sorted(p.name for p in out.iterdir())
     assert names == sorted([MANIFEST, "fig2_displacement.png", "fig3_head.png", "fig3_head_thresholds.png", "index.html",
-                            "parameters.csv", "parameters.json", "views_frame_003.png", "views_frame_020.png"])
+                            "lidar40_blur_curve.png", "parameters.csv", "parameters.json", "views_frame_003.png", "views_frame_020.png"])
     for p in out.glob("*.png"):
         assert p.read_bytes()[:8] == PNG_MAGIC and p.stat().st_size > 5000
     page = (out / "index.html").read_text()
     assert "views_frame_020.png" in page and "Table I" in page and "a note" in page
+    assert "forty-class instrument" in page and "lidar40_blur_curve.png" in page
     rows = (out / "parameters.csv").read_text().splitlines()
     assert rows[0].startswith("frame_index,t_ref,r_t") and len(rows) == 1 + results["proposed"].n_frames
 
