@@ -19,6 +19,8 @@ fi
 
 PYTHON=${PYTHON:-python3}
 command -v cmake >/dev/null || "$PYTHON" -m pip install -q "cmake>=3.18"
+# The sanitizer job configures the extension with CMake directly, outside pip's build isolation.
+"$PYTHON" -c "import pybind11" 2>/dev/null || "$PYTHON" -m pip install -q "pybind11>=2.12"
 # PyTorch for the recognition study, pinned: this machine image serves 2.13.0 as a CPU build,
 # where an open range could pull a CUDA build of several GB.
 if ! "$PYTHON" -c "import torch" 2>/dev/null; then
