@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # Fuzz every reader family with atheris, one process at a time, at low priority.
-#   bash fuzz/run.sh --short            about 15 s a family (CI; a few minutes in all)
+#   bash fuzz/run.sh --short            20,000 runs or 20 s a family (CI; about 2 minutes in all)
 #   bash fuzz/run.sh --long [RUNS]      a campaign: RUNS executions a family (default 1,000,000)
 #   bash fuzz/run.sh --long RUNS FAMILY...   only these families
-# FUZZ_SECONDS sets the short mode's seconds a family; FUZZ_MAX_SECONDS caps a long run's family
+# FUZZ_RUNS / FUZZ_SECONDS / FUZZ_SEED set the short mode; FUZZ_MAX_SECONDS caps a long run's family
 # (0: no cap). The bag families run at tens of executions a second (rosbags opens a database
 # each time): give them hours, or a cap.
 # Seeds: build/fuzz/seeds (made by fuzz/make_seeds.py); the growing corpus: build/fuzz/corpus/FAMILY;
@@ -24,8 +24,9 @@ status=0
 for fam in "${families[@]}"; do
     mkdir -p "$out/corpus/$fam"
     case $mode in
-        # A fixed seed in the short mode: CI's pass is the same every time (FUZZ_SEED to vary it).
-        --short) budget=(-max_total_time="${FUZZ_SECONDS:-15}" -seed="${FUZZ_SEED:-1}") ;;
+        # The short mode is the same pass every time: a fixed seed and a fixed number of runs
+        # (FUZZ_SEED, FUZZ_RUNS), with a time cap for the slow families (FUZZ_SECONDS).
+        --short) budget=(-runs="${FUZZ_RUNS:-20000}" -max_total_time="${FUZZ_SECONDS:-20}" -seed="${FUZZ_SEED:-1}") ;;
         --long) budget=(-runs="$runs" -max_total_time="${FUZZ_MAX_SECONDS:-0}") ;;
         *) echo "usage: $0 --short | --long [RUNS] [FAMILY...]" >&2; exit 2 ;;
     esac
