@@ -117,36 +117,31 @@ def _wrap_plain(fn, what, bounded_fn):
     return call
 
 
-def _bz2_bounded(data, limit, what):
+def _streams_bounded(new_decompressor, truncated, data, limit, what):
+    """Inflate back-to-back compressed streams, refusing past ``limit`` bytes before allocating them."""
     out, data, total = [], bytes(data), 0
     while data:
-        d = bz2.BZ2Decompressor()
+        d = new_decompressor()
         chunk = d.decompress(data, max_length=limit - total + 1)
         total += len(chunk)
         out.append(chunk)
         if total > limit or not (d.eof or d.needs_input):
             _refuse(what, limit)
         if not d.eof:
-            raise OSError("bz2 data ends inside a stream")
+            raise truncated
         data = d.unused_data
     return b"".join(out)
+
+
+def _bz2_bounded(data, limit, what):
+    return _streams_bounded(bz2.BZ2Decompressor, OSError("bz2 data ends inside a stream"), data, limit, what)
 
 
 def _lz4_bounded(data, limit, what):
     import lz4.frame
 
-    out, data, total = [], bytes(data), 0
-    while data:
-        d = lz4.frame.LZ4FrameDecompressor()
-        chunk = d.decompress(data, max_length=limit - total + 1)
-        total += len(chunk)
-        out.append(chunk)
-        if total > limit or not (d.eof or d.needs_input):
-            _refuse(what, limit)
-        if not d.eof:
-            raise RuntimeError("lz4 data ends inside a frame")
-        data = d.unused_data
-    return b"".join(out)
+    return _streams_bounded(lz4.frame.LZ4FrameDecompressor, RuntimeError("lz4 data ends inside a frame"),
+                            data, limit, what)
 
 
 def install():
