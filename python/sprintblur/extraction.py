@@ -60,27 +60,6 @@ class ExtractionResult:
         return [np.asarray(points)[idx] for idx in self.frame_indices]
 
 
-def _voxel_ids(points: np.ndarray, size: float) -> np.ndarray:
-    """A dense int64 id per occupied voxel: equal ids exactly when the voxels are equal.
-
-    Cells are numbered from the cloud's own corner, so no coordinate in the accepted range can
-    alias another; where the cloud's extent in cells does not fit one int64, rows are compared
-    whole instead.
-    """
-    scaled = np.floor(points / size)
-    if scaled.size and np.abs(scaled).max() >= 2.0 ** 62:
-        raise ValueError(f"voxel_size {size:g} m is too small for coordinates up to "
-                         f"{np.abs(points).max():g} m")
-    cells = scaled.astype(np.int64)
-    if cells.shape[0] == 0:
-        return np.zeros(0, np.int64)
-    cells -= cells.min(axis=0)
-    extent = cells.max(axis=0).astype(object) + 1   # Python ints: the product cannot overflow
-    if extent[0] * extent[1] * extent[2] < 2 ** 63:
-        return (cells[:, 0] * int(extent[1] * extent[2]) + cells[:, 1] * int(extent[2]) + cells[:, 2])
-    return np.unique(cells, axis=0, return_inverse=True)[1].reshape(-1).astype(np.int64)
-
-
 def background_mask(points, times, voxel_size=0.15, window=0.5, static_fraction=0.5) -> np.ndarray:
     """True for points in voxels occupied during at least ``static_fraction`` of the windows.
 
@@ -97,35 +76,16 @@ def _background(data, t, voxel_size, window, static_fraction) -> np.ndarray:
     span = float(t[-1] - t[0])
     # Too few windows and a passing runner would fill a large share of them.
     window = min(window, span / 6.0) if span > 0 else window
-    win = np.floor((t - t[0]) / window).astype(np.int64) if span > 0 else np.zeros(t.size, np.int64)
-    # Times are non-decreasing, so each window is one run of points: its bounds, occupied ones only.
-    starts = np.flatnonzero(np.r_[True, win[1:] != win[:-1]])
-    bounds = np.r_[starts, win.size]
-    n_windows = starts.size
-    voxel_of_point, n_voxels = _dense_voxels(data, voxel_size)
-    # Windows per voxel: a voxel counts once in every window it is seen in.
-    windows_per_voxel = np.zeros(n_voxels, np.int64)
-    seen = np.zeros(n_voxels, bool)
-    for lo, hi in zip(bounds[:-1], bounds[1:]):
-        seen[:] = False
-        seen[voxel_of_point[lo:hi]] = True
-        windows_per_voxel += seen
-    static = windows_per_voxel >= static_fraction * n_windows
-    return static[voxel_of_point]
+    occupancy = background_model(voxel_size, window, float(t[0]))
+    occupancy.add(data, t)
+    return occupancy.static_mask(data, static_fraction)
 
 
-def _dense_voxels(data: np.ndarray, size: float) -> tuple:
-    """(voxel number 0..V-1 of every point, V): a table over the cells where the cloud's box is
-    small enough to hold one, else a sort of the cell ids."""
-    cells = _voxel_ids(data, size)
-    n_cells = int(cells.max()) + 1
-    if n_cells <= max(8 * cells.size, 1 << 22):
-        occupied = np.zeros(n_cells, bool)
-        occupied[cells] = True
-        number = np.cumsum(occupied, dtype=np.int64) - 1
-        return number[cells], int(number[-1]) + 1
-    voxels, inverse = np.unique(cells, return_inverse=True)
-    return inverse.reshape(-1), voxels.size
+def background_model(voxel_size: float, window: float, t0: float):
+    """An empty background model (the C++ core's voxel occupancy): points are added to it in
+    stream order, whole or in pieces, then ``static_mask(points, static_fraction)`` tells the
+    background apart. Windows start at ``t0``."""
+    return _core.VoxelOccupancy(voxel_size, window, t0)
 
 
 def _group_stats(points):

@@ -62,3 +62,36 @@ TEST_CASE("small clusters are dropped and bad tolerances refused", "[clustering]
   CHECK_THROWS_AS(euclidean_clusters(CloudView{c.data(), 4}, std::nan(""), 1), std::invalid_argument);
   CHECK(euclidean_clusters(CloudView{nullptr, 0}, 0.1, 1).empty());
 }
+
+TEST_CASE("the grid's labels are the kd-tree's, pairs at the tolerance and duplicates included", "[clustering]") {
+  std::vector<std::pair<Cloud, double>> cases;
+  cases.emplace_back(clusters_with_outliers(900, 22), 0.08);
+  cases.emplace_back(gaussian(3000, 23), 0.05);
+  cases.emplace_back(gaussian(3000, 24), 0.25);  // dense: most cells within the tolerance
+  // A lattice at exactly the tolerance (0.25 is exact in binary): every joint is a tie.
+  Cloud lattice;
+  for (int i = 0; i < 12; ++i)
+    for (int j = 0; j < 5; ++j)
+      for (int k = 0; k < 5; ++k)
+        if ((i * 7 + j * 3 + k) % 5 != 0) lattice.insert(lattice.end(), {0.25 * i, 0.25 * j, 0.25 * k});
+  cases.emplace_back(lattice, 0.25);
+  // Chains along the diagonal just inside and just outside the tolerance, and duplicates.
+  Cloud chains;
+  const double step = 0.1 / std::sqrt(3.0);
+  for (int i = 0; i < 40; ++i) {
+    const double s = i * step * (i % 9 == 4 ? 1.0000001 : 0.9999999);
+    chains.insert(chains.end(), {s, s, s});
+    chains.insert(chains.end(), {s + 3.0, 0.0, 0.0});
+    chains.insert(chains.end(), {s + 3.0, 0.0, 0.0});
+  }
+  cases.emplace_back(chains, 0.1);
+  for (std::size_t c = 0; c < cases.size(); ++c) {
+    const Cloud& cloud = cases[c].first;
+    const CloudView view{cloud.data(), cloud.size() / 3};
+    for (std::size_t min_size : {std::size_t{1}, std::size_t{3}}) {
+      INFO("case " << c << ", min_size " << min_size);
+      CHECK(euclidean_clusters(view, cases[c].second, min_size) ==
+            euclidean_clusters_kdtree(view, cases[c].second, min_size));
+    }
+  }
+}

@@ -68,3 +68,48 @@ def test_clusters_against_scipy_components():
     assert len(pairs) == n == labels.max() + 1
     with pytest.raises(ValueError, match="tolerance"):
         _core.euclidean_clusters(pts, -1.0)
+
+
+def _reference_background(points, times, voxel_size=0.15, window=0.5, static_fraction=0.5):
+    """The background mask by numpy alone: voxels from np.floor, windows as runs of the stream,
+    a voxel counted once a run."""
+    t = np.asarray(times, float)
+    span = float(t[-1] - t[0])
+    window = min(window, span / 6.0) if span > 0 else window
+    win = np.floor((t - t[0]) / window)
+    run = np.cumsum(np.r_[True, win[1:] != win[:-1]])
+    _, voxel = np.unique(np.floor(points / voxel_size).astype(np.int64), axis=0, return_inverse=True)
+    voxel = voxel.reshape(-1)
+    pairs = np.unique(voxel * (int(run.max()) + 1) + run)
+    per_voxel = np.bincount(pairs // (int(run.max()) + 1), minlength=voxel.max() + 1)
+    return per_voxel[voxel] >= static_fraction * run.max()
+
+
+def test_background_equals_a_numpy_reference_whole_and_in_pieces(default_rec):
+    from sprintblur.extraction import background_model
+
+    pts, t = default_rec.points_track(), default_rec.times
+    ref = _reference_background(pts, t)
+    np.testing.assert_array_equal(background_mask(pts, t), ref)
+    # Fed in uneven pieces, as a file read chunk by chunk: the same mask.
+    model = background_model(0.15, 0.5, float(t[0]))
+    cuts = np.r_[0, np.sort(np.random.default_rng(1).choice(len(t), 40, replace=False)), len(t)]
+    for a, b in zip(cuts[:-1], cuts[1:]):
+        model.add(pts[a:b], t[a:b])
+    np.testing.assert_array_equal(model.static_mask(pts, 0.5), ref)
+
+
+def test_background_model_refuses_bad_input():
+    from sprintblur.extraction import background_model
+
+    with pytest.raises(ValueError, match="voxel_size"):
+        background_model(0.0, 0.5, 0.0)
+    model = background_model(0.15, 0.5, 0.0)
+    with pytest.raises(ValueError, match=r"shape \(N, 3\)"):
+        model.add(np.zeros((4, 2)), np.zeros(4))
+    with pytest.raises(ValueError, match="times must have shape"):
+        model.add(np.zeros((4, 3)), np.zeros(3))
+    with pytest.raises(ValueError, match="NaN or inf"):
+        model.add(np.zeros((2, 3)), np.array([0.0, np.nan]))
+    with pytest.raises(ValueError, match="too small"):
+        background_model(1e-300, 0.5, 0.0).add(np.ones((1, 3)), np.zeros(1))

@@ -8,7 +8,8 @@ import pytest
 
 import sprintblur
 from sprintblur import _validation, filters
-from sprintblur.extraction import _voxel_ids, background_mask, extract_runner
+from sprintblur import _core
+from sprintblur.extraction import background_mask, extract_runner
 from sprintblur.frames import split_frames
 from sprintblur.pipeline import FrameParameters
 from sprintblur.plausibility import check_track
@@ -128,17 +129,18 @@ def _brute_voxel_ids(points, size):
 
 
 @pytest.mark.parametrize("size", [0.15, 1e-3, 1e-5])
-def test_voxel_ids_never_alias_across_the_coordinate_range(size):
+def test_voxels_never_alias_across_the_coordinate_range(size):
     rng = np.random.default_rng(3)
     base = rng.integers(-3, 3, (200, 3)) * size
-    # The old 21-bit packing aliased cells 2**21 apart (about 315 km at 0.15 m).
+    # A 21-bit packing would alias cells 2**21 apart (about 315 km at 0.15 m).
     shifts = np.array([[0, 0, 0], [2 ** 21 * size, 0, 0], [0, 2 ** 21 * size, 0], [9.9e6, -9.9e6, 9.9e6]])
     pts = np.concatenate([base + s for s in shifts])
-    ids = _voxel_ids(pts, size)
+    # Each point alone in its own window: a voxel's window count is how many points share it.
+    occupancy = _core.VoxelOccupancy(size, 1.0, 0.0)
+    occupancy.add(pts, np.arange(len(pts), dtype=float))
     ref = _brute_voxel_ids(pts, size)
-    # The same partition of the points into voxels.
-    pairs = np.unique(np.stack([ids, ref], 1), axis=0)
-    assert len(pairs) == len(np.unique(ids)) == len(np.unique(ref))
+    assert occupancy.voxels == len(np.unique(ref))
+    np.testing.assert_array_equal(occupancy.window_counts(pts), np.bincount(ref)[ref])
 
 
 def test_a_pause_in_the_recording_does_not_turn_the_background_into_foreground():

@@ -1,0 +1,57 @@
+#pragma once
+// The static background of a scene: how many time windows each voxel is occupied in. A voxel
+// seen in at least a share of the windows is background (track, fences, stands); a runner
+// passes through a voxel within a window or two.
+//
+// Points are added in stream order, in as many pieces as wanted (a file read chunk by chunk
+// gives the counts of reading it whole). A window is a run of consecutive points with the same
+// floor((t - t0) / window): a voxel counts once in every run it is seen in, so a gap in the
+// recording neither allocates anything nor makes the static scene look transient.
+// Voxels are floor(p / voxel_size) per axis, the cells of numpy's np.floor(points / size).
+//
+// add() and static_mask() may be called from several threads (add takes a lock).
+#include <cstddef>
+#include <cstdint>
+#include <mutex>
+#include <vector>
+
+#include "sprintblur/cloud.hpp"
+
+namespace sprintblur {
+
+class VoxelOccupancy {
+ public:
+  // voxel_size, window: finite and > 0; t0 finite (else std::invalid_argument).
+  VoxelOccupancy(double voxel_size, double window, double t0);
+
+  // times: one finite value a point. Coordinates as in sprintblur/limits.hpp; a voxel size so
+  // small that a cell number reaches 2^62 is refused (std::invalid_argument).
+  void add(CloudView cloud, const double* times);
+
+  std::uint64_t windows() const;
+  std::size_t voxels() const;
+  // out[i] = 1 where point i's voxel was occupied in >= fraction * windows() windows.
+  void static_mask(CloudView cloud, double fraction, std::uint8_t* out) const;
+  // How many windows point i's voxel was occupied in (0 for a voxel never added).
+  void window_counts(CloudView cloud, std::uint32_t* out) const;
+
+ private:
+  struct Entry {
+    std::int64_t key[3];
+    std::uint64_t last_run;
+    std::uint32_t count;  // 0: an empty slot
+  };
+  void cell_of(const double* p, std::int64_t key[3]) const;
+  std::size_t slot_of(const std::int64_t key[3]) const;
+  void grow();
+
+  double size_, window_, t0_;
+  std::vector<Entry> table_;  // open addressing, a power of two, at most half full
+  std::size_t used_ = 0;
+  std::uint64_t runs_ = 0;
+  bool have_last_ = false;
+  double last_window_ = 0.0;
+  mutable std::mutex mutex_;
+};
+
+}  // namespace sprintblur
