@@ -12,6 +12,13 @@ namespace sprintblur {
 namespace {
 constexpr double kCellLimit = 4611686018427387904.0;  // 2^62
 
+// floor(v) for |v| < 2^62 without a libm call (the baseline x86-64 has no rounding instruction):
+// the conversion truncates toward zero and is exact for such values.
+inline double fast_floor(double v) {
+  const double t = static_cast<double>(static_cast<std::int64_t>(v));
+  return t > v ? t - 1.0 : t;
+}
+
 std::uint64_t mix(const std::int64_t k[3]) {
   std::uint64_t h = static_cast<std::uint64_t>(k[0]) * 0x9E3779B97F4A7C15ull;
   h ^= static_cast<std::uint64_t>(k[1]) * 0xC2B2AE3D27D4EB4Full + (h >> 29);
@@ -29,19 +36,20 @@ VoxelOccupancy::VoxelOccupancy(double voxel_size, double window, double t0)
   if (!std::isfinite(t0)) throw std::invalid_argument("t0 must be finite");
 }
 
-void VoxelOccupancy::cell_of(const double* p, std::int64_t key[3]) const {
-  for (int a = 0; a < 3; ++a) {
-    const double c = std::floor(p[a] / size_);
-    if (!(std::fabs(c) < kCellLimit))
-      throw std::invalid_argument("voxel_size " + std::to_string(size_) + " m is too small for coordinates up to " +
-                                  std::to_string(std::fabs(p[a])) + " m");
-    key[a] = static_cast<std::int64_t>(c);
-  }
+void VoxelOccupancy::check_cells(CloudView cloud) const {
+  check_coordinates(cloud.data, cloud.size, "points");
+  double largest = 0.0;
+  for (std::size_t i = 0; i < 3 * cloud.size; ++i) largest = std::max(largest, std::fabs(cloud.data[i]));
+  if (!(largest / size_ < kCellLimit))
+    throw std::invalid_argument("voxel_size " + std::to_string(size_) + " m is too small for coordinates up to " +
+                                std::to_string(largest) + " m");
 }
 
-std::size_t VoxelOccupancy::slot_of(const std::int64_t key[3]) const {
+std::size_t VoxelOccupancy::slot_of(const std::int64_t key[3]) const { return slot_of(key, mix(key)); }
+
+std::size_t VoxelOccupancy::slot_of(const std::int64_t key[3], std::uint64_t hash) const {
   const std::size_t mask = table_.size() - 1;
-  std::size_t s = static_cast<std::size_t>(mix(key)) & mask;
+  std::size_t s = static_cast<std::size_t>(hash) & mask;
   while (table_[s].count != 0 &&
          (table_[s].key[0] != key[0] || table_[s].key[1] != key[1] || table_[s].key[2] != key[2]))
     s = (s + 1) & mask;
@@ -56,39 +64,54 @@ void VoxelOccupancy::grow() {
 }
 
 void VoxelOccupancy::add(CloudView cloud, const double* times) {
-  check_coordinates(cloud.data, cloud.size, "points");
+  // Every value checked before anything is counted, so a refused piece leaves no trace.
+  check_cells(cloud);
   for (std::size_t i = 0; i < cloud.size; ++i)
     if (!std::isfinite(times[i]))
       throw std::invalid_argument("times contains NaN or inf (row " + std::to_string(i) + ")");
-  // Every cell number checked before anything is counted, so a refused piece leaves no trace.
-  double largest = 0.0;
-  for (std::size_t i = 0; i < 3 * cloud.size; ++i) largest = std::max(largest, std::fabs(cloud.data[i]));
-  std::int64_t probe[3];
-  const double corner[3] = {largest, -largest, 0.0};
-  cell_of(corner, probe);
   std::lock_guard<std::mutex> lock(mutex_);
-  for (std::size_t i = 0; i < cloud.size; ++i) {
-    // Windows compared as doubles: an absurd time cannot overflow an integer.
-    const double w = std::floor((times[i] - t0_) / window_);
-    if (!have_last_ || w != last_window_) {
-      ++runs_;
-      last_window_ = w;
-      have_last_ = true;
-    }
-    std::int64_t key[3];
-    cell_of(cloud.point(i), key);
-    std::size_t s = slot_of(key);
-    if (table_[s].count == 0) {
-      if (2 * (used_ + 1) > table_.size()) {
-        grow();
-        s = slot_of(key);
+  // In blocks: the keys and hashes of a block first, their slots fetched ahead, then counted
+  // (the table is far larger than the caches and the stream jumps between voxels).
+  constexpr std::size_t kBlock = 32;
+  std::int64_t keys[kBlock][3];
+  std::uint64_t hashes[kBlock];
+  for (std::size_t b = 0; b < cloud.size; b += kBlock) {
+    const std::size_t m = std::min(kBlock, cloud.size - b);
+    hashes_of(cloud, b, m, keys, hashes);
+    for (std::size_t j = 0; j < m; ++j) {
+      const std::size_t i = b + j;
+      // Windows compared as doubles: an absurd time cannot overflow an integer.
+      const double u = (times[i] - t0_) / window_;
+      const double w = std::fabs(u) < kCellLimit ? fast_floor(u) : std::floor(u);
+      if (!have_last_ || w != last_window_) {
+        ++runs_;
+        last_window_ = w;
+        have_last_ = true;
       }
-      table_[s] = Entry{{key[0], key[1], key[2]}, runs_, 1};
-      ++used_;
-    } else if (table_[s].last_run != runs_) {
-      table_[s].last_run = runs_;
-      ++table_[s].count;
+      std::size_t s = slot_of(keys[j], hashes[j]);
+      if (table_[s].count == 0) {
+        if (2 * (used_ + 1) > table_.size()) {
+          grow();
+          s = slot_of(keys[j], hashes[j]);
+        }
+        table_[s] = Entry{{keys[j][0], keys[j][1], keys[j][2]}, runs_, 1};
+        ++used_;
+      } else if (table_[s].last_run != runs_) {
+        table_[s].last_run = runs_;
+        ++table_[s].count;
+      }
     }
+  }
+}
+
+void VoxelOccupancy::hashes_of(CloudView cloud, std::size_t begin, std::size_t m, std::int64_t (*keys)[3],
+                               std::uint64_t* hashes) const {
+  const std::size_t mask = table_.size() - 1;
+  for (std::size_t j = 0; j < m; ++j) {
+    const double* p = cloud.point(begin + j);
+    for (int a = 0; a < 3; ++a) keys[j][a] = static_cast<std::int64_t>(fast_floor(p[a] / size_));
+    hashes[j] = mix(keys[j]);
+    __builtin_prefetch(&table_[static_cast<std::size_t>(hashes[j]) & mask]);
   }
 }
 
@@ -103,26 +126,18 @@ std::size_t VoxelOccupancy::voxels() const {
 }
 
 void VoxelOccupancy::window_counts(CloudView cloud, std::uint32_t* out) const {
-  check_coordinates(cloud.data, cloud.size, "points");
+  check_cells(cloud);
   std::lock_guard<std::mutex> lock(mutex_);
-  for (std::size_t i = 0; i < cloud.size; ++i) {
-    std::int64_t key[3];
-    cell_of(cloud.point(i), key);
-    out[i] = table_[slot_of(key)].count;
-  }
+  for_each_count(cloud, [&](std::size_t i, std::uint32_t count) { out[i] = count; });
 }
 
 void VoxelOccupancy::static_mask(CloudView cloud, double fraction, std::uint8_t* out) const {
   if (!std::isfinite(fraction)) throw std::invalid_argument("static_fraction must be finite");
-  check_coordinates(cloud.data, cloud.size, "points");
+  check_cells(cloud);
   std::lock_guard<std::mutex> lock(mutex_);
   // numpy's `count >= fraction * n_windows`: an integer against a double, compared as doubles.
   const double need = fraction * static_cast<double>(runs_);
-  for (std::size_t i = 0; i < cloud.size; ++i) {
-    std::int64_t key[3];
-    cell_of(cloud.point(i), key);
-    out[i] = static_cast<double>(table_[slot_of(key)].count) >= need ? 1 : 0;
-  }
+  for_each_count(cloud, [&](std::size_t i, std::uint32_t count) { out[i] = static_cast<double>(count) >= need ? 1 : 0; });
 }
 
 }  // namespace sprintblur

@@ -41,8 +41,24 @@ class VoxelOccupancy {
     std::uint64_t last_run;
     std::uint32_t count;  // 0: an empty slot
   };
-  void cell_of(const double* p, std::int64_t key[3]) const;
+  // Coordinates in range and every cell number below 2^62 (else std::invalid_argument).
+  void check_cells(CloudView cloud) const;
   std::size_t slot_of(const std::int64_t key[3]) const;
+  std::size_t slot_of(const std::int64_t key[3], std::uint64_t hash) const;
+  void hashes_of(CloudView cloud, std::size_t begin, std::size_t m, std::int64_t (*keys)[3],
+                 std::uint64_t* hashes) const;
+  // f(i, the window count of point i's voxel) for every point, in blocks as add() goes.
+  template <class F>
+  void for_each_count(CloudView cloud, F&& f) const {
+    constexpr std::size_t kBlock = 32;
+    std::int64_t keys[kBlock][3];
+    std::uint64_t hashes[kBlock];
+    for (std::size_t b = 0; b < cloud.size; b += kBlock) {
+      const std::size_t m = cloud.size - b < kBlock ? cloud.size - b : kBlock;
+      hashes_of(cloud, b, m, keys, hashes);
+      for (std::size_t j = 0; j < m; ++j) f(b + j, table_[slot_of(keys[j], hashes[j])].count);
+    }
+  }
   void grow();
 
   double size_, window_, t0_;
