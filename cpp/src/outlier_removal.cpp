@@ -36,24 +36,61 @@ void mean_knn_distances(const NeighborIndex& index, std::size_t neighbours, bool
   });
 }
 
-// The mean number of points in the 3x3x3 cells around a point.
-double mean_candidates(const UniformGrid& grid) {
+// The runs of positions of the 3x3x3 cells around every cell (by dz, then dy; empty ones left
+// out): cell c's are runs[first[c], first[c + 1]). Found by sliding along each row of cells, as
+// the cells come in key order, rather than by a search per row and cell.
+struct CellRuns {
+  std::vector<std::pair<std::uint32_t, std::uint32_t>> runs;
+  std::vector<std::uint32_t> first;
+  double mean_candidates = 0.0;  // the mean number of points in the 3x3x3 cells around a point
+  std::size_t max_candidates = 0;
+};
+
+CellRuns cell_runs(const UniformGrid& grid) {
+  CellRuns out;
+  const std::vector<UniformGrid::Cell>& cells = grid.cells();
+  const std::size_t n = grid.size();
+  std::vector<std::int32_t> cx(n);  // the x cell of every position, as the grid has it
+  for (std::size_t p = 0; p < n; ++p) cx[p] = grid.cell_of(grid.x()[p], 0);
+  out.first.reserve(cells.size() + 1);
+  out.runs.reserve(9 * cells.size());
   double total = 0.0;
-  for (const UniformGrid::Cell& cell : grid.cells()) {
+  std::uint32_t row_end[9], lo[9], hi[9];
+  for (std::size_t c = 0; c < cells.size(); ++c) {
+    const UniformGrid::Cell& cell = cells[c];
+    if (c == 0 || cell.c[1] != cells[c - 1].c[1] || cell.c[2] != cells[c - 1].c[2]) {
+      int r = 0;
+      for (std::int64_t dz = -1; dz <= 1; ++dz)
+        for (std::int64_t dy = -1; dy <= 1; ++dy, ++r) {
+          const auto row = grid.row(cell.c[1] + dy, cell.c[2] + dz);
+          lo[r] = hi[r] = row.first;
+          row_end[r] = row.second;
+        }
+    }
+    out.first.push_back(static_cast<std::uint32_t>(out.runs.size()));
     std::size_t m = 0;
-    for (std::int64_t dz = -1; dz <= 1; ++dz)
-      for (std::int64_t dy = -1; dy <= 1; ++dy) {
-        const auto r = grid.row(cell.c[0] - 1, cell.c[0] + 1, cell.c[1] + dy, cell.c[2] + dz);
-        m += r.second - r.first;
+    for (int r = 0; r < 9; ++r) {
+      while (lo[r] < row_end[r] && cx[lo[r]] < cell.c[0] - 1) ++lo[r];
+      if (hi[r] < lo[r]) hi[r] = lo[r];
+      while (hi[r] < row_end[r] && cx[hi[r]] <= cell.c[0] + 1) ++hi[r];
+      if (lo[r] < hi[r]) {
+        out.runs.emplace_back(lo[r], hi[r]);
+        m += hi[r] - lo[r];
       }
+    }
+    out.max_candidates = std::max(out.max_candidates, m);
     total += static_cast<double>(m) * static_cast<double>(cell.end - cell.begin);
   }
-  return total / static_cast<double>(grid.size());
+  out.first.push_back(static_cast<std::uint32_t>(out.runs.size()));
+  out.mean_candidates = n > 0 ? total / static_cast<double>(n) : 0.0;
+  return out;
 }
 
 // A grid for k-nearest queries: cubic cells sized so that the 3x3x3 cells around a point hold
 // about `target` points. Starts from the bounding box's volume per point and corrects for a
-// surface (the count grows as the edge squared), which is what a LiDAR frame is.
+// surface (the count grows as the edge squared), which is what a LiDAR frame is. The sizing
+// rounds of a larger cloud run on every s-th point (the count around a point shrinks by s), so
+// the grid of the whole cloud is built once; the grid only sets the speed, never a result.
 UniformGrid knn_grid(CloudView cloud, double target) {
   const std::size_t n = cloud.size;
   double lo[3], hi[3];
@@ -72,18 +109,37 @@ UniformGrid knn_grid(CloudView cloud, double target) {
   double volume = 1.0;
   for (int a = 0; a < 3; ++a) volume *= std::max(hi[a] - lo[a], 1e-3 * extent);
   double edge = std::cbrt(volume / static_cast<double>(n) * target / 27.0);
+  const std::size_t stride = std::max<std::size_t>(1, n / 256);
+  std::vector<double> sample;
+  CloudView trial = cloud;
+  if (stride > 1) {
+    sample.reserve(3 * (n / stride + 1));
+    for (std::size_t i = 0; i < n; i += stride) sample.insert(sample.end(), cloud.point(i), cloud.point(i) + 3);
+    trial = CloudView{sample.data(), sample.size() / 3};
+  }
+  const double share = static_cast<double>(n) / static_cast<double>(trial.size);
   for (int round = 0;; ++round) {
     const double reach[3] = {edge, edge, edge};
-    UniformGrid grid(cloud, reach);
+    UniformGrid grid(trial, reach);
+    bool done = false;
     if (!grid.usable()) {
-      if (round >= 8) return grid;
-      edge *= 4.0;
-      continue;
+      done = round >= 8;
+      if (!done) edge *= 4.0;
+    } else if (!grid.dense()) {
+      done = true;  // refused by the caller: no use refining it
+    } else {
+      const double ratio = target / (share * cell_runs(grid).mean_candidates);
+      done = round >= 3 || (ratio > 0.7 && ratio < 1.4);
+      if (!done) edge *= std::min(4.0, std::max(0.25, std::sqrt(ratio)));
     }
-    if (!grid.dense()) return grid;  // refused by the caller: no use refining it
-    const double ratio = target / mean_candidates(grid);
-    if (round >= 3 || (ratio > 0.7 && ratio < 1.4)) return grid;
-    edge *= std::min(4.0, std::max(0.25, std::sqrt(ratio)));
+    if (done && stride == 1) return grid;
+    if (done) break;
+  }
+  for (int round = 0;; ++round) {  // (the whole cloud's extent may need coarser cells)
+    const double reach[3] = {edge, edge, edge};
+    UniformGrid grid(cloud, reach);
+    if (grid.usable() || round >= 8) return grid;
+    edge *= 4.0;
   }
 }
 
@@ -91,7 +147,7 @@ UniformGrid knn_grid(CloudView cloud, double target) {
 // and those <= limit, in the same order, into near; returns how many those are. Each distance
 // is ((dx dx + dy dy) + dz dz) with the same roundings as the scalar loop (no fused
 // multiply-adds), so the values are bit for bit the scalar ones.
-#if SPRINTBLUR_AVX512_KERNELS
+#if SPRINTBLUR_X86_KERNELS
 __attribute__((target("avx512f"))) std::size_t distances_within_avx512(
     const double* X, const double* Y, const double* Z, const std::pair<std::uint32_t, std::uint32_t>* runs,
     std::size_t run_count, const double q[3], double limit, double* d2, double* near, std::size_t& m) {
@@ -162,6 +218,124 @@ __attribute__((target("avx512f"))) void sort16_avx512(const double* v, std::size
   _mm512_i64scatter_pd(out, ra, a, 8);
   _mm512_i64scatter_pd(out, rb, b, 8);
 }
+
+// AVX2 has no compress store: the lanes <= limit are moved to the front by a permutation looked
+// up from the comparison's four bits, all four lanes are stored and the count advances by the
+// kept ones (so the output needs 4 entries of slack).
+struct Compress4 {
+  std::int32_t perm[16][8];
+  std::uint8_t count[16];
+};
+constexpr Compress4 make_compress4() {
+  Compress4 t{};
+  for (unsigned mask = 0; mask < 16; ++mask) {
+    unsigned k = 0;
+    for (unsigned lane = 0; lane < 4; ++lane)
+      if (mask & (1u << lane)) {
+        t.perm[mask][2 * k] = static_cast<std::int32_t>(2 * lane);
+        t.perm[mask][2 * k + 1] = static_cast<std::int32_t>(2 * lane + 1);
+        ++k;
+      }
+    t.count[mask] = static_cast<std::uint8_t>(k);
+  }
+  return t;
+}
+constexpr Compress4 kCompress4 = make_compress4();
+
+// The first `rest` of four lanes (rest 0..4), as a maskload mask.
+__attribute__((target("avx2"))) inline __m256i first_lanes(std::uint32_t rest) {
+  return _mm256_cmpgt_epi64(_mm256_set1_epi64x(static_cast<long long>(rest)), _mm256_setr_epi64x(0, 1, 2, 3));
+}
+
+__attribute__((target("avx2"))) inline std::size_t compress_store4(__m256d d, unsigned in, double* out) {
+  const __m256i perm = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(kCompress4.perm[in]));
+  _mm256_storeu_pd(out, _mm256_castps_pd(_mm256_permutevar8x32_ps(_mm256_castpd_ps(d), perm)));
+  return kCompress4.count[in];
+}
+
+// As distances_within_avx512, four at a time; d2 and near need 4 entries of slack.
+__attribute__((target("avx2"))) std::size_t distances_within_avx2(
+    const double* X, const double* Y, const double* Z, const std::pair<std::uint32_t, std::uint32_t>* runs,
+    std::size_t run_count, const double q[3], double limit, double* d2, double* near, std::size_t& m) {
+  const __m256d qx = _mm256_set1_pd(q[0]), qy = _mm256_set1_pd(q[1]), qz = _mm256_set1_pd(q[2]);
+  const __m256d lim = _mm256_set1_pd(limit);
+  std::size_t total = 0, kept = 0;
+  for (std::size_t r = 0; r < run_count; ++r) {
+    const std::uint32_t b = runs[r].first, len = runs[r].second - runs[r].first;
+    const double *xs = X + b, *ys = Y + b, *zs = Z + b;
+    double* o = d2 + total;
+    std::uint32_t j = 0;
+    for (; j + 4 <= len; j += 4) {
+      const __m256d dx = _mm256_sub_pd(_mm256_loadu_pd(xs + j), qx);
+      const __m256d dy = _mm256_sub_pd(_mm256_loadu_pd(ys + j), qy);
+      const __m256d dz = _mm256_sub_pd(_mm256_loadu_pd(zs + j), qz);
+      const __m256d d = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)), _mm256_mul_pd(dz, dz));
+      _mm256_storeu_pd(o + j, d);
+      const unsigned in = static_cast<unsigned>(_mm256_movemask_pd(_mm256_cmp_pd(d, lim, _CMP_LE_OQ)));
+      kept += compress_store4(d, in, near + kept);
+    }
+    if (j < len) {
+      const std::uint32_t rest = len - j;
+      const __m256i lanes = first_lanes(rest);
+      const __m256d dx = _mm256_sub_pd(_mm256_maskload_pd(xs + j, lanes), qx);
+      const __m256d dy = _mm256_sub_pd(_mm256_maskload_pd(ys + j, lanes), qy);
+      const __m256d dz = _mm256_sub_pd(_mm256_maskload_pd(zs + j, lanes), qz);
+      const __m256d d = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)), _mm256_mul_pd(dz, dz));
+      _mm256_storeu_pd(o + j, d);  // the lanes past the run are overwritten or unused
+      const unsigned in =
+          static_cast<unsigned>(_mm256_movemask_pd(_mm256_cmp_pd(d, lim, _CMP_LE_OQ))) & ((1u << rest) - 1u);
+      kept += compress_store4(d, in, near + kept);
+    }
+    total += len;
+  }
+  m = total;
+  return kept;
+}
+
+// As compress_avx512; out needs 4 entries of slack.
+__attribute__((target("avx2"))) std::size_t compress_avx2(const double* v, std::size_t m, double limit,
+                                                          double* out) {
+  const __m256d lim = _mm256_set1_pd(limit);
+  std::size_t kept = 0, j = 0;
+  for (; j + 4 <= m; j += 4) {
+    const __m256d d = _mm256_loadu_pd(v + j);
+    const unsigned in = static_cast<unsigned>(_mm256_movemask_pd(_mm256_cmp_pd(d, lim, _CMP_LE_OQ)));
+    kept += compress_store4(d, in, out + kept);
+  }
+  if (j < m) {
+    const std::uint32_t rest = static_cast<std::uint32_t>(m - j);
+    const __m256d d = _mm256_maskload_pd(v + j, first_lanes(rest));
+    const unsigned in =
+        static_cast<unsigned>(_mm256_movemask_pd(_mm256_cmp_pd(d, lim, _CMP_LE_OQ))) & ((1u << rest) - 1u);
+    kept += compress_store4(d, in, out + kept);
+  }
+  return kept;
+}
+
+// Bit i: lane i of (a0, a1, a2, a3) compares true with x.
+template <int P>
+__attribute__((target("avx2"))) inline unsigned mask16(__m256d a0, __m256d a1, __m256d a2, __m256d a3, __m256d x) {
+  return static_cast<unsigned>(_mm256_movemask_pd(_mm256_cmp_pd(a0, x, P))) |
+         static_cast<unsigned>(_mm256_movemask_pd(_mm256_cmp_pd(a1, x, P))) << 4 |
+         static_cast<unsigned>(_mm256_movemask_pd(_mm256_cmp_pd(a2, x, P))) << 8 |
+         static_cast<unsigned>(_mm256_movemask_pd(_mm256_cmp_pd(a3, x, P))) << 12;
+}
+
+// As sort16_avx512 (rank = smaller ones + equal ones before), the ranks from comparison masks;
+// out[0, m) is written.
+__attribute__((target("avx2,popcnt"))) void sort16_avx2(const double* v, std::size_t m, double* out) {
+  alignas(32) double all[16];
+  const double inf = std::numeric_limits<double>::infinity();
+  for (std::size_t j = 0; j < 16; ++j) all[j] = j < m ? v[j] : inf;
+  const __m256d a0 = _mm256_load_pd(all), a1 = _mm256_load_pd(all + 4), a2 = _mm256_load_pd(all + 8),
+                a3 = _mm256_load_pd(all + 12);
+  for (unsigned j = 0; j < m; ++j) {
+    const __m256d x = _mm256_set1_pd(all[j]);
+    const unsigned lt = mask16<_CMP_LT_OQ>(a0, a1, a2, a3, x);
+    const unsigned eq = mask16<_CMP_EQ_OQ>(a0, a1, a2, a3, x) & ((1u << j) - 1u);
+    out[__builtin_popcount(lt) + __builtin_popcount(eq)] = all[j];
+  }
+}
 #else
 void sort16_avx512(const double*, std::size_t, double*) {}
 std::size_t compress_avx512(const double*, std::size_t, double, double*) { return 0; }
@@ -169,12 +343,37 @@ std::size_t distances_within_avx512(const double*, const double*, const double*,
                                     const std::pair<std::uint32_t, std::uint32_t>*, std::size_t, const double*,
                                     double, double*, double*, std::size_t& m) {
   m = 0;
-  return 0;  // never called: cpu_has_avx512f() is false
+  return 0;  // never called: active_kernels() is Scalar
+}
+void sort16_avx2(const double*, std::size_t, double*) {}
+std::size_t compress_avx2(const double*, std::size_t, double, double*) { return 0; }
+std::size_t distances_within_avx2(const double*, const double*, const double*,
+                                  const std::pair<std::uint32_t, std::uint32_t>*, std::size_t, const double*,
+                                  double, double*, double*, std::size_t& m) {
+  m = 0;
+  return 0;
 }
 #endif
 
+#if SPRINTBLUR_X86_KERNELS
+// The square roots of v[b, e) summed in order (as the scalar loop: sqrt rounds exactly, so four at
+// a time gives the same values).
+__attribute__((target("avx2"))) double sum_sqrt_avx2(const double* v, std::size_t b, std::size_t e) {
+  alignas(32) double r[4];
+  double sum = 0.0;
+  for (std::size_t j = b; j < e; j += 4) {
+    const std::uint32_t rest = static_cast<std::uint32_t>(std::min<std::size_t>(4, e - j));
+    _mm256_store_pd(r, _mm256_sqrt_pd(_mm256_maskload_pd(v + j, first_lanes(rest))));
+    for (std::uint32_t l = 0; l < rest; ++l) sum += r[l];
+  }
+  return sum;
+}
+#else
+double sum_sqrt_avx2(const double*, std::size_t, std::size_t) { return 0.0; }
+#endif
+
 // The k nearest of every point from the cells around it, batched by cell: the runs of positions
-// of the 3x3x3 cells around a cell are found once for all of its points. For a point, every
+// of the 3x3x3 cells around each cell are found once for all of its points. For a point, every
 // distance to those candidates is computed in one pass; the candidates closer than the point's
 // clearance (its distance to the outside of the 3x3x3 cells, a hair on the safe side of every
 // rounding) are kept without a branch, first only those within a guess from the previous point
@@ -183,8 +382,8 @@ std::size_t distances_within_avx512(const double*, const double*, const double*,
 // neighbourhood) the point's cells are widened once to 5x5x5, and a point whose k-th distance is
 // still beyond their clearance is looked up in a kd-tree, built only when there is one.
 // The k smallest distances are then the kd-tree's, bit for bit.
-// Where the CPU has AVX-512F, the distances and the first filter run eight at a time, the kept
-// values are cut down to a tighter bound where k of them lie within it, and up to 16 of them are
+// With AVX2 or AVX-512F, the distances and the first filter run four or eight at a time, the kept
+// values are cut down to a tighter bound while k of them lie within it, and up to 16 of them are
 // sorted by rank without a branch; the values and their order are the scalar path's.
 // Returns false when no grid can be built (the caller uses the kd-tree).
 bool grid_mean_knn_distances(CloudView cloud, std::size_t neighbours, bool skip_self, std::size_t divisor,
@@ -194,10 +393,12 @@ bool grid_mean_knn_distances(CloudView cloud, std::size_t neighbours, bool skip_
   // point's k nearest lie within its clearance (measured on runner frames: 12-16 k is fastest).
   const double target = 16.0 * static_cast<double>(neighbours);
   const UniformGrid grid = knn_grid(cloud, target);
+  // A scene far larger than its cells (rows found by binary search) is the kd-tree's case.
+  if (!grid.usable() || !grid.dense()) return false;
+  const CellRuns around = cell_runs(grid);
   // Points piled up far beyond the rest (many duplicates, say) would make the cells around them
   // hold most of the cloud: the kd-tree stays O(n log n) there.
-  // A scene far larger than its cells (rows found by binary search) is the kd-tree's case too.
-  if (!grid.usable() || !grid.dense() || mean_candidates(grid) > 4.0 * target) return false;
+  if (around.mean_candidates > 4.0 * target) return false;
   out.assign(n, 0.0);
   const double* X = grid.x();
   const double* Y = grid.y();
@@ -210,30 +411,30 @@ bool grid_mean_knn_distances(CloudView cloud, std::size_t neighbours, bool skip_
   double margin[3];
   for (int a = 0; a < 3; ++a) margin[a] = 1e-9 * grid.cell_size(a) + 1e-12 * grid.extent();
   const double margin_max = std::max(margin[0], std::max(margin[1], margin[2]));
-  const bool wide_simd = cpu_has_avx512f();
+  const Kernels kernels = active_kernels();
+  const bool wide_simd = kernels == Kernels::Avx512, avx2 = kernels == Kernels::Avx2;
+  const bool vector = wide_simd || avx2;
   std::vector<std::size_t> far_points;
   std::mutex far_mutex;
   parallel_for(cells.size(), n >= 4096 ? threads : 1, 64, [&](std::size_t begin, std::size_t end) {
     std::vector<std::size_t> far;
-    std::vector<double> best(neighbours), d2, near, tighter;
+    // (4 entries of slack for the AVX2 stores)
+    std::vector<double> best(neighbours), d2(around.max_candidates + 4), near(around.max_candidates + 4),
+        tighter(around.max_candidates + 4);
     double sorted16[16];
-    std::vector<std::pair<std::uint32_t, std::uint32_t>> runs, wide;
-    auto gather = [&](const UniformGrid::Cell& cell, std::int64_t R,
-                      std::vector<std::pair<std::uint32_t, std::uint32_t>>& into) {
-      into.clear();
+    std::vector<std::pair<std::uint32_t, std::uint32_t>> wide;
+    auto gather_wide = [&](const UniformGrid::Cell& cell) {
+      wide.clear();
       std::size_t m = 0;
-      for (std::int64_t dz = -R; dz <= R; ++dz)
-        for (std::int64_t dy = -R; dy <= R; ++dy) {
-          const auto r = grid.row(cell.c[0] - R, cell.c[0] + R, cell.c[1] + dy, cell.c[2] + dz);
+      for (std::int64_t dz = -2; dz <= 2; ++dz)
+        for (std::int64_t dy = -2; dy <= 2; ++dy) {
+          const auto r = grid.row(cell.c[0] - 2, cell.c[0] + 2, cell.c[1] + dy, cell.c[2] + dz);
           if (r.first < r.second) {
-            into.push_back(r);
+            wide.push_back(r);
             m += r.second - r.first;
           }
         }
-      if (d2.size() < m) {
-        d2.resize(m);
-        near.resize(m);
-      }
+      if (d2.size() < m) d2.resize(m);
       return m;
     };
     // The distance from q to the outside of the (2R + 1)^3 cells around its own, less a margin
@@ -249,10 +450,11 @@ bool grid_mean_knn_distances(CloudView cloud, std::size_t neighbours, bool skip_
       return std::max(0.0, gap * (1.0 - 1e-9) - margin_max);
     };
     // The distances from q to the candidates, into d2; the count of them.
-    auto distances = [&](const double* q, const std::vector<std::pair<std::uint32_t, std::uint32_t>>& from) {
+    auto distances = [&](const double* q, const std::pair<std::uint32_t, std::uint32_t>* from, std::size_t count) {
       const double qx = q[0], qy = q[1], qz = q[2];
       std::size_t m = 0;
-      for (const auto& run : from) {
+      for (std::size_t r = 0; r < count; ++r) {
+        const auto& run = from[r];
         const double* xs = X + run.first;
         const double* ys = Y + run.first;
         const double* zs = Z + run.first;
@@ -284,10 +486,12 @@ bool grid_mean_knn_distances(CloudView cloud, std::size_t neighbours, bool skip_
       return count;
     };
     // The values of v[0, m) that are <= limit, in order, into out; returns how many.
-    auto compress = [](const double* v, std::size_t m, double limit, double* out) {
+    auto compress = [&](const double* v, std::size_t m, double limit, double* o) {
+      if (wide_simd) return compress_avx512(v, m, limit, o);
+      if (avx2) return compress_avx2(v, m, limit, o);
       std::size_t kept = 0;
       for (std::size_t j = 0; j < m; ++j) {
-        out[kept] = v[j];
+        o[kept] = v[j];
         kept += v[j] <= limit ? 1 : 0;
       }
       return kept;
@@ -295,7 +499,8 @@ bool grid_mean_knn_distances(CloudView cloud, std::size_t neighbours, bool skip_
     double guess = inf;  // carried along: consecutive cells are neighbours along x
     for (std::size_t c = begin; c < end; ++c) {
       const UniformGrid::Cell& cell = cells[c];
-      gather(cell, 1, runs);
+      const std::pair<std::uint32_t, std::uint32_t>* runs = around.runs.data() + around.first[c];
+      const std::size_t run_count = around.first[c + 1] - around.first[c];
       for (std::uint32_t p = cell.begin; p < cell.end; ++p) {
         const double q[3] = {X[p], Y[p], Z[p]};
         const double clear = clearance(cell, 1, q);
@@ -306,32 +511,53 @@ bool grid_mean_knn_distances(CloudView cloud, std::size_t neighbours, bool skip_
         const double first = std::min(certain, guess);
         std::size_t m = 0, kept = 0;
         if (wide_simd) {
-          kept = distances_within_avx512(X, Y, Z, runs.data(), runs.size(), q, first, d2.data(), near.data(), m);
+          kept = distances_within_avx512(X, Y, Z, runs, run_count, q, first, d2.data(), near.data(), m);
+        } else if (avx2) {
+          kept = distances_within_avx2(X, Y, Z, runs, run_count, q, first, d2.data(), near.data(), m);
         } else {
-          m = distances(q, runs);
+          m = distances(q, runs, run_count);
           kept = compress(d2.data(), m, first, near.data());
         }
+        const double* sorted = best.data();
         if (clear == inf) {
           found = select(d2.data(), m);
         } else {
-          if (kept < neighbours && first != certain) kept = compress(d2.data(), m, certain, near.data());
+          double bound = first;
+          // Below `low` lie fewer than k of them (low_count).
+          double low = 0.0;
+          std::size_t low_count = 0;
+          if (kept < neighbours && first != certain) {
+            low = first;
+            low_count = kept;
+            kept = compress(d2.data(), m, certain, near.data());
+            bound = certain;
+          }
           if (kept >= neighbours) {
-            const double* pick = near.data();
-            // Fewer values to pick from where k of them lie within a tighter bound.
-            if (wide_simd && kept > neighbours + neighbours / 2) {
-              if (tighter.size() < kept) tighter.resize(kept);
-              for (double f : {0.6, 0.8}) {
-                const std::size_t c = compress_avx512(near.data(), kept, f * first, tighter.data());
-                if (c >= neighbours) {
-                  pick = tighter.data();
-                  kept = c;
-                  break;
+            double* pick = near.data();
+            double* spare = tighter.data();
+            // Fewer values to pick from where k of them lie within a tighter bound: on a surface
+            // the count within a bound grows about as the bound (a squared distance), so the
+            // cut is interpolated between the counts known, aiming at the middle of k..16.
+            if (vector && neighbours <= 16) {
+              const double aim = 0.5 * static_cast<double>(neighbours + 16);
+              for (int tries = 0; tries < 4 && kept > 16; ++tries) {
+                const double share = (aim - static_cast<double>(low_count)) / static_cast<double>(kept - low_count);
+                const double cut = low + (bound - low) * share;
+                const std::size_t c2 = compress(pick, kept, cut, spare);
+                if (c2 >= neighbours) {
+                  std::swap(pick, spare);
+                  kept = c2;
+                  bound = cut;
+                } else {
+                  low = cut;
+                  low_count = c2;
                 }
               }
             }
-            if (wide_simd && kept <= 16) {
-              sort16_avx512(pick, kept, sorted16);
-              std::copy(sorted16, sorted16 + neighbours, best.begin());
+            if (vector && kept <= 16) {
+              if (wide_simd) sort16_avx512(pick, kept, sorted16);
+              else sort16_avx2(pick, kept, sorted16);
+              sorted = sorted16;
               found = neighbours;
             } else {
               found = select(pick, kept);
@@ -339,8 +565,8 @@ bool grid_mean_knn_distances(CloudView cloud, std::size_t neighbours, bool skip_
           } else {
             // Once the 5x5x5 cells; a point still further from its k-th neighbour (an outlier,
             // far from the rest) is left to the kd-tree, which does not grow with the distance.
-            const std::size_t mw = gather(cell, 2, wide);
-            distances(q, wide);
+            const std::size_t mw = gather_wide(cell);
+            distances(q, wide.data(), wide.size());
             found = select(d2.data(), mw);
             const double gap = clearance(cell, 2, q);
             if (!(gap == inf || (found == neighbours && best[neighbours - 1] <= gap * gap))) {
@@ -349,9 +575,14 @@ bool grid_mean_knn_distances(CloudView cloud, std::size_t neighbours, bool skip_
             }
           }
         }
-        if (found == neighbours) guess = guess_factor * best[neighbours - 1];
+        if (found == neighbours) guess = guess_factor * sorted[neighbours - 1];
+        const std::size_t from = skip_self ? 1 : 0;
         double sum = 0.0;
-        for (std::size_t j = skip_self ? 1 : 0; j < found; ++j) sum += std::sqrt(best[j]);
+        if (avx2 && found > from) {
+          sum = sum_sqrt_avx2(sorted, from, found);
+        } else {
+          for (std::size_t j = from; j < found; ++j) sum += std::sqrt(sorted[j]);
+        }
         out[order[p]] = sum / static_cast<double>(divisor);
       }
     }
