@@ -32,6 +32,7 @@ add_library(sprintblur_core STATIC
   cpp/src/batch.cpp
   cpp/src/clustering.cpp
   cpp/src/background.cpp
+  cpp/src/mounting.cpp
   cpp/src/grouping.cpp
   cpp/src/deskew.cpp)
 target_include_directories(sprintblur_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/cpp/include)
@@ -59,7 +60,8 @@ if(SPRINTBLUR_BUILD_PYTHON)
     cpp/bindings/bind_grouping.cpp
     cpp/bindings/bind_clustering.cpp
     cpp/bindings/bind_deskew.cpp
-    cpp/bindings/bind_background.cpp)
+    cpp/bindings/bind_background.cpp
+    cpp/bindings/bind_mounting.cpp)
   target_link_libraries(_core PRIVATE sprintblur_core)
   if(TARGET sprintblur_pcl_reference)
     target_link_libraries(_core PRIVATE sprintblur_pcl_reference)

@@ -11,6 +11,7 @@ void bind_grouping(py::module_& m);
 void bind_clustering(py::module_& m);
 void bind_deskew(py::module_& m);
 void bind_background(py::module_& m);
+void bind_mounting(py::module_& m);
 
 PYBIND11_MODULE(_core, m) {
   m.doc() = "sprintblur C++ core: neighbour index, outlier removal, motion-blur correction";
@@ -28,4 +29,5 @@ PYBIND11_MODULE(_core, m) {
   bind_clustering(m);
   bind_deskew(m);
   bind_background(m);
+  bind_mounting(m);
 }

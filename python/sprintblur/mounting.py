@@ -85,11 +85,15 @@ class Mounting:
 
 def recording_to_track(recording, mounting: "Mounting | None" = None, sensor_axes: bool = True):
     """(points in track axes, times, the mounting used) of a PointRecording; the records of beams
-    without an echo (Livox writes them as (0, 0, 0), a quarter of a Tele-15 file) are dropped."""
-    keep = recording.valid()
-    if not keep.all():
-        recording = recording.subset(keep)
+    without an echo (Livox writes them as (0, 0, 0), a quarter of a Tele-15 file) and non-finite
+    ones are dropped, in the same pass as the transform."""
+    from . import _core
+
     if not sensor_axes:
-        return recording.points, recording.times, None
-    mount = mounting or Mounting.from_device(recording.device) or Mounting()
-    return mount.to_track(recording.points), recording.times, mount
+        pts, rows = _core.track_returns(recording.points)
+        mount = None
+    else:
+        mount = mounting or Mounting.from_device(recording.device) or Mounting()
+        pts, rows = _core.track_returns(recording.points, mount.rotation, np.array([mount.x, mount.y, mount.z]))
+    times = recording.times if rows.size == len(recording) else recording.times[rows]
+    return pts, times, mount
