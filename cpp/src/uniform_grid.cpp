@@ -42,7 +42,8 @@ UniformGrid::UniformGrid(CloudView cloud, const double reach[3]) : n_(cloud.size
   std::vector<std::uint64_t> key_of(n_);
   for (std::size_t i = 0; i < n_; ++i) key_of[i] = row_key(cell_of(cloud.coord(i, 1), 1), cell_of(cloud.coord(i, 2), 2));
   order_.resize(n_);
-  dense_ = rows <= 4 * static_cast<std::uint64_t>(n_) + 4096;
+  // A row table is one uint32 a row: cheap next to the points up to 16 rows a point.
+  dense_ = rows <= 16 * static_cast<std::uint64_t>(n_) + 65536;
   if (dense_) {
     // Counting sort by row (stable: index order within a row).
     start_.assign(static_cast<std::size_t>(rows) + 1, 0);

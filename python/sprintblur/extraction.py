@@ -137,8 +137,13 @@ def follow_runner(pts, labels, history, t_now, cfg) -> np.ndarray:
     n_clusters = int(labels.max()) + 1 if labels.size else 0
     if n_clusters == 0:
         return np.zeros(0, np.int64)
-    members = [np.flatnonzero(labels == c) for c in range(n_clusters)]
-    cents = np.array([pts[m].mean(axis=0) for m in members])
+    # Members of each cluster (ascending indices) from one stable sort; noise (-1) sorts first.
+    order = np.argsort(labels, kind="stable")
+    counts = np.bincount(labels[labels >= 0], minlength=n_clusters)
+    ends = (labels.size - int(counts.sum())) + np.cumsum(counts)
+    starts = ends - counts
+    members = [order[a:b] for a, b in zip(starts.tolist(), ends.tolist())]
+    cents = np.add.reduceat(pts[order[starts[0]:]], starts - starts[0], axis=0) / counts[:, None]
 
     def group_near(centre):
         d = np.hypot(cents[:, 0] - centre[0], cents[:, 1] - centre[1])

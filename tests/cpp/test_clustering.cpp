@@ -3,6 +3,7 @@
 
 #include <cmath>
 #include <map>
+#include <random>
 #include <stdexcept>
 #include <vector>
 
@@ -85,6 +86,15 @@ TEST_CASE("the grid's labels are the kd-tree's, pairs at the tolerance and dupli
     chains.insert(chains.end(), {s + 3.0, 0.0, 0.0});
   }
   cases.emplace_back(chains, 0.1);
+  // Small groups far apart: more rows than a row table is kept for (rows found by search).
+  Cloud spread;
+  std::mt19937 rng(25);
+  std::uniform_real_distribution<double> far(-500.0, 500.0), near(-0.3, 0.3);
+  for (int g = 0; g < 60; ++g) {
+    const double cx = far(rng), cy = far(rng), cz = 0.01 * far(rng);
+    for (int i = 0; i < 8; ++i) spread.insert(spread.end(), {cx + near(rng), cy + near(rng), cz + near(rng)});
+  }
+  cases.emplace_back(spread, 0.25);
   for (std::size_t c = 0; c < cases.size(); ++c) {
     const Cloud& cloud = cases[c].first;
     const CloudView view{cloud.data(), cloud.size() / 3};
