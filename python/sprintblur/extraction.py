@@ -19,7 +19,7 @@ import numpy as np
 
 from . import _core
 from ._validation import as_points, as_times
-from .frames import split_checked
+from .frames import Frame, TimeSummary, split_checked
 
 
 @dataclass(frozen=True)
@@ -50,11 +50,24 @@ class ExtractionConfig:
 
 @dataclass
 class ExtractionResult:
-    mask: np.ndarray          # (N,) True for the runner's points in the input stream
-    frame_indices: list       # per frame: the runner's indices into the input stream
-    centroids: np.ndarray     # (F, 3), NaN where the runner was not seen
-    background: np.ndarray    # (N,) True for points of the static background
-    frames: list              # the Frame objects holding points (their .index says where they lie)
+    mask: Optional[np.ndarray]        # (N,) True for the runner's points in the input stream
+    frame_indices: list               # per frame: the runner's indices into the input stream
+    centroids: np.ndarray             # (F, 3), NaN where the runner was not seen
+    background: Optional[np.ndarray]  # (N,) True for points of the static background
+    # The Frame objects holding points (their .index says where they lie). From a stream read
+    # in pieces (``extract_runner_pieces``) they hold the runner's points only, in stream order,
+    # and ``mask``/``background`` are None: nothing the size of the stream is kept.
+    frames: list
+    n_points: Optional[int] = None    # points in the stream (pieces)
+    times: Optional[dict] = None      # the stream's time summary (pieces; see StreamTimes)
+
+    @property
+    def points_seen(self) -> int:
+        return int(self.mask.size) if self.mask is not None else int(self.n_points)
+
+    @property
+    def runner_count(self) -> int:
+        return int(sum(len(i) for i in self.frame_indices))
 
     def runner_points(self, points):
         return [np.asarray(points)[idx] for idx in self.frame_indices]
@@ -109,23 +122,135 @@ def extract_runner(points, times, config: Optional[ExtractionConfig] = None,
     frames = split_checked(data, t, frame_duration, t0=t0, n_frames=n_frames, keep_empty=False)
     mask = np.zeros(data.shape[0], bool)
     frame_indices, centroids = [], np.full((len(frames), 3), np.nan)
-    history: list = []  # (time, centroid) of the last sightings
+    follower = RunnerFollower(cfg)
     for k, frame in enumerate(frames):
         idx = frame.source_indices[candidate[frame.source_indices]]
-        chosen = np.zeros(0, np.int64)
-        if idx.size >= cfg.min_points:
-            pts = data[idx]
-            labels = _core.euclidean_clusters(pts, cfg.cluster_tolerance, cfg.min_cluster_points)
-            chosen = follow_runner(pts, labels, history, frame.t_ref, cfg)
-            chosen = idx[chosen]
-        if chosen.size >= cfg.min_points:
-            centroids[k] = data[chosen].mean(axis=0)
-            history = (history + [(frame.t_ref, centroids[k])])[-2:]
+        chosen, centroid = follower.frame(data[idx], frame.t_ref)
+        chosen = idx[chosen]
+        if centroid is not None:
+            centroids[k] = centroid
             mask[chosen] = True
-        else:
-            chosen = np.zeros(0, np.int64)
         frame_indices.append(chosen)
     return ExtractionResult(mask, frame_indices, centroids, background, frames)
+
+
+class RunnerFollower:
+    """The runner followed from frame to frame: clusters, then ``follow_runner`` with the last
+    two sightings. Batch and piece-wise extraction share it."""
+
+    def __init__(self, cfg: ExtractionConfig):
+        self.cfg = cfg
+        self.history: list = []  # (time, centroid) of the last sightings
+
+    def frame(self, pts: np.ndarray, t_ref: float):
+        """(positions into ``pts`` of the runner, its centroid or None) for one frame's candidates."""
+        cfg = self.cfg
+        chosen = np.zeros(0, np.int64)
+        if pts.shape[0] >= cfg.min_points:
+            labels = _core.euclidean_clusters(pts, cfg.cluster_tolerance, cfg.min_cluster_points)
+            chosen = follow_runner(pts, labels, self.history, t_ref, cfg)
+        if chosen.size < cfg.min_points:
+            return np.zeros(0, np.int64), None
+        centroid = pts[chosen].mean(axis=0)
+        self.history = (self.history + [(t_ref, centroid)])[-2:]
+        return chosen, centroid
+
+
+def extract_runner_pieces(pieces, config: Optional[ExtractionConfig] = None, frame_duration: float = 0.05,
+                          t0: Optional[float] = None, n_frames: Optional[int] = None,
+                          keep_points: int = 4_000_000) -> Optional[ExtractionResult]:
+    """``extract_runner`` over a stream read piece by piece, with memory that does not grow with
+    its length: the same frames, runner indices and centroids.
+
+    ``pieces``: a callable giving a fresh iterator of ``(points, times)`` pieces of the stream
+    (track axes, seconds, in stream order); called twice, once for the background model and once
+    for the frames, unless the pieces read so far hold at most ``keep_points`` points (then they
+    are kept and the stream is read once). The result's frames hold the runner's points only.
+
+    Returns None where the stream has to be taken whole: its times go back somewhere (frames are
+    cut from a sorted stream), or it is shorter than six background windows (the windows then
+    shrink with its length).
+    """
+    cfg = config or ExtractionConfig()
+    summary = TimeSummary()
+    occupancy = None
+    kept: Optional[list] = []
+    for piece in pieces():
+        t = np.asarray(piece[1])
+        if t.ndim == 1 and t.size > 1 and bool((np.diff(t) < 0).any()):
+            return None
+        data, t = _checked_piece(piece)
+        if not summary.add(t):
+            return None
+        if t.size == 0:
+            continue
+        if occupancy is None:
+            occupancy = background_model(cfg.voxel_size, cfg.window, float(t[0]))
+        occupancy.add(data, t)
+        if kept is not None:
+            kept = kept + [(data, t)] if summary.count <= keep_points else None
+    if summary.count == 0 or not (summary.span / 6.0 >= cfg.window):
+        return None
+    start = summary.first if t0 is None else float(t0)
+    if not np.isfinite(start):
+        raise ValueError(f"t0 must be finite, got {t0!r}")
+    if start > summary.last:
+        raise ValueError(f"t0 = {start!r} s is after the last time ({summary.last!r} s): no point falls in a frame")
+    limit = int(np.floor((summary.last - start) / frame_duration)) + 1 if n_frames is None else int(n_frames)
+    box = None if cfg.lane_box is None else np.asarray(cfg.lane_box, dtype=float)
+    follower = RunnerFollower(cfg)
+    frames, frame_indices, centroids = [], [], []
+
+    def close(k, parts):
+        pts = np.concatenate([p[0] for p in parts]) if len(parts) > 1 else parts[0][0]
+        ts = np.concatenate([p[1] for p in parts]) if len(parts) > 1 else parts[0][1]
+        idx = np.concatenate([p[2] for p in parts]) if len(parts) > 1 else parts[0][2]
+        e0, e1 = start + frame_duration * k, start + frame_duration * (k + 1)
+        chosen, centroid = follower.frame(pts, 0.5 * (float(e0) + float(e1)))
+        in_order = np.sort(chosen)
+        frames.append(Frame(int(k), float(e0), float(e1), pts[in_order], ts[in_order], idx[in_order]))
+        frame_indices.append(idx[chosen])
+        centroids.append(np.full(3, np.nan) if centroid is None else centroid)
+
+    pending = None   # (frame number, candidate parts) of the last frame seen, perhaps not yet whole
+    offset = 0
+    for piece in (iter(kept) if kept is not None else pieces()):
+        data, t = piece if kept is not None else _checked_piece(piece)
+        n = t.size
+        if n == 0:
+            continue
+        candidate = ~occupancy.static_mask(data, cfg.static_fraction)
+        if box is not None:
+            candidate &= ((data >= box[:, 0]) & (data <= box[:, 1])).all(axis=1)
+        # Frame numbers placed by the edges start + k * d, as split_checked places them.
+        k = np.floor((t - start) / frame_duration).astype(np.int64)
+        k -= (t < start + frame_duration * k)
+        k += (t >= start + frame_duration * (k + 1))
+        inside = np.flatnonzero((t >= start) & (k < limit))
+        if inside.size:
+            kin = k[inside]
+            cuts = np.flatnonzero(kin[1:] != kin[:-1]) + 1
+            for a, b in zip(np.r_[0, cuts].tolist(), np.r_[cuts, kin.size].tolist()):
+                kk = int(kin[a])
+                if pending is not None and pending[0] != kk:
+                    close(*pending)
+                    pending = None
+                lo, hi = int(inside[a]), int(inside[b - 1]) + 1
+                sel = lo + np.flatnonzero(candidate[lo:hi])
+                if pending is None:
+                    pending = (kk, [])
+                pending[1].append((data[sel], t[sel], offset + sel))
+        offset += n
+    if pending is not None:
+        close(*pending)
+    cents = np.array(centroids).reshape(-1, 3)
+    return ExtractionResult(None, frame_indices, cents, None, frames, n_points=summary.count, times=summary)
+
+
+def _checked_piece(piece) -> tuple:
+    points, times = piece
+    data, _ = as_points(points)
+    return data, as_times(times, data.shape[0])
 
 
 def follow_runner(pts, labels, history, t_now, cfg) -> np.ndarray:

@@ -118,3 +118,45 @@ def _occupied_frames(src, t, start, frame_duration, n_frames) -> list[Frame]:
         e0, e1 = start + frame_duration * kk, start + frame_duration * (kk + 1)
         frames.append(Frame(int(kk), float(e0), float(e1), src[lo:hi], t[lo:hi], np.arange(lo, hi)))
     return frames
+
+
+class TimeSummary:
+    """What a stream's times say, gathered piece by piece without keeping them: the first and last
+    time, how many, whether they ever go back, and the largest step forward (for a note on a
+    pause of the sensor)."""
+
+    def __init__(self, long_gap: float = 1.0):
+        self.long_gap = long_gap
+        self.count = 0
+        self.first = self.last = None
+        self.monotonic = True
+        self.largest_gap = 0.0
+        self.largest_gap_after = 0.0   # s from the first time to the point before that gap
+        self.long_gaps = 0             # steps over long_gap
+
+    def add(self, t: np.ndarray) -> bool:
+        """Takes the next piece's times; False once they have gone back anywhere."""
+        if t.size == 0:
+            return self.monotonic
+        steps = np.diff(t)
+        if self.last is not None:
+            steps = np.r_[t[0] - self.last, steps]
+            before = np.r_[self.last, t[:-1]]
+        else:
+            self.first = float(t[0])
+            before = t[:-1]
+        if steps.size and steps.min() < 0:
+            self.monotonic = False
+        if steps.size and self.monotonic:
+            i = int(np.argmax(steps))
+            if steps[i] > self.largest_gap:
+                self.largest_gap = float(steps[i])
+                self.largest_gap_after = float(before[i] - self.first)
+            self.long_gaps += int(np.count_nonzero(steps > self.long_gap))
+        self.count += int(t.size)
+        self.last = float(t[-1])
+        return self.monotonic
+
+    @property
+    def span(self) -> float:
+        return 0.0 if self.first is None else self.last - self.first

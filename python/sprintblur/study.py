@@ -42,7 +42,7 @@ class Selection:
     frames: list                        # Frame objects: track axes, per-point times
     points: np.ndarray                  # every selected point (stream order), track axes
     times: np.ndarray
-    mask: Optional[np.ndarray] = None   # over the recording's points (None for "given")
+    mask: Optional[np.ndarray] = None   # over the recording's points (None for "given" and pieces)
     extraction: object = None           # ExtractionResult for "extraction"
     scores: Optional[tuple] = None      # (precision, recall) of an extraction against labels
     margin: float = 0.3
@@ -154,7 +154,7 @@ def _simulator_selection(rec, selection: str, margin: float) -> Selection:
                      t_ref=np.asarray(rec.t_ref, dtype=np.float64))
 
 
-def run_study(recording=None, *, points=None, times=None, methods: Optional[Sequence[str]] = None,
+def run_study(recording=None, *, points=None, times=None, pieces=None, methods: Optional[Sequence[str]] = None,
               selection: Optional[str] = None, config: Optional[ChainConfig] = None, extraction=None,
               margin: float = 0.3, t0: Optional[float] = None, n_frames: Optional[int] = None,
               geometry: Optional[bool] = None, check_plausible: bool = True, limits=None,
@@ -167,6 +167,9 @@ def run_study(recording=None, *, points=None, times=None, methods: Optional[Sequ
     against what a sprinter can do (``plausibility.check_track``): an impossible one is refused
     with its likely cause, or, with ``check_plausible=False``, kept and listed in ``warnings``.
     ``recognition`` classifies every method's frames ``repeats`` times (Tables I-III).
+    ``pieces`` instead of points/times: a callable giving a fresh iterator of ``(points, times)``
+    pieces of the stream (a file read chunk by chunk), for the "extraction" selection; memory
+    then stays bounded (``extraction.extract_runner_pieces``), with the same result.
     """
     from .pipeline import process_methods
     from .plausibility import check_track
@@ -183,17 +186,30 @@ def run_study(recording=None, *, points=None, times=None, methods: Optional[Sequ
     if geometry and not sim:
         raise ValueError("geometry against the truth needs a simulated recording")
     notes = []
+    sel = None
+    if pieces is not None:
+        if recording is not None or points is not None:
+            raise ValueError("give pieces, a recording or points and times, not several")
+        if selection != "extraction":
+            raise ValueError(f"pieces are for the 'extraction' selection, not {selection!r}")
+        sel = _pieces_selection(pieces, config, extraction, t0, n_frames)
+        if sel is None:   # a stream to be taken whole (short, or times going back)
+            points, times = _whole(pieces)
+        else:
+            summary = sel.extraction.times
+            notes = _gap_note(summary.largest_gap, summary.largest_gap_after, summary.long_gaps, summary.long_gap)
     if not sim and points is not None:
         t_all = np.asarray(times, dtype=np.float64)
         check_times(t_all, config.frame_duration)
         notes = gap_notes(t_all)
     with Progress("study", 2 + bool(recognition)) as bar:
-        sel = select(recording, selection, points=points, times=times, config=config, extraction=extraction,
-                     margin=margin, t0=t0, n_frames=n_frames)
+        if sel is None:
+            sel = select(recording, selection, points=points, times=times, config=config, extraction=extraction,
+                         margin=margin, t0=t0, n_frames=n_frames)
         if sel.extraction is not None:
             seen = int(np.isfinite(sel.extraction.centroids[:, 0]).sum())
             notes.append(f"runner found in {seen} of {len(sel.extraction.frames)} frames, "
-                         f"{int(sel.extraction.mask.sum())} of {len(sel.extraction.mask)} points")
+                         f"{sel.extraction.runner_count} of {sel.extraction.points_seen} points")
         bar.step("selection")
         if not any(len(f.points) for f in sel.frames):
             raise ValueError("no runner points found: check the mounting pose and the lane box")
@@ -249,13 +265,41 @@ def gap_notes(t: np.ndarray, long_gap: float = 1.0) -> list:
     """A note for a pause in the stream: frames are cut around it, but the user should know."""
     if t.size < 2:
         return []
-    gaps = np.diff(np.sort(t) if np.any(np.diff(t) < 0) else t)
+    t = np.sort(t) if np.any(np.diff(t) < 0) else t
+    gaps = np.diff(t)
     i = int(np.argmax(gaps))
-    if gaps[i] <= long_gap:
+    return _gap_note(float(gaps[i]), float(t[i] - t[0]), int(np.count_nonzero(gaps > long_gap)), long_gap)
+
+
+def _gap_note(largest: float, after: float, n_long: int, long_gap: float) -> list:
+    if largest <= long_gap:
         return []
-    return [f"warning: the times jump by {gaps[i]:.6g} s after {float(t[i] - t.min()):.3f} s into the recording "
-            f"({int(np.count_nonzero(gaps > long_gap))} gap(s) over {long_gap:g} s): a stray timestamp or a pause "
+    return [f"warning: the times jump by {largest:.6g} s after {after:.3f} s into the recording "
+            f"({n_long} gap(s) over {long_gap:g} s): a stray timestamp or a pause "
             f"of the sensor; frames are cut around it"]
+
+
+def _pieces_selection(pieces, config: ChainConfig, extraction, t0, n_frames) -> Optional[Selection]:
+    """The "extraction" selection of a stream given in pieces, or None where it must be taken whole."""
+    from .extraction import extract_runner_pieces
+
+    found = extract_runner_pieces(pieces, extraction, config.frame_duration, t0=t0, n_frames=n_frames)
+    if found is None:
+        return None
+    frames = list(found.frames)
+    if not config.drop_sparse_frames:
+        frames = _up_to_last_sighting(frames)
+    held = [f for f in found.frames if len(f.points)]
+    pts = np.concatenate([f.points for f in held]) if held else np.zeros((0, 3))
+    t = np.concatenate([f.times for f in held]) if held else np.zeros(0)
+    return Selection("extraction", frames, pts, t, None, found)
+
+
+def _whole(pieces) -> tuple:
+    parts = [(np.asarray(p, dtype=np.float64), np.asarray(t, dtype=np.float64)) for p, t in pieces()]
+    if not parts:
+        return np.zeros((0, 3)), np.zeros(0)
+    return np.concatenate([p for p, _ in parts]), np.concatenate([t for _, t in parts])
 
 
 def check_times(t: np.ndarray, frame_duration: float) -> None:

@@ -126,27 +126,63 @@ def early_checks(args) -> None:
     chain_config(args)
 
 
+# Formats read chunk by chunk from the file (the others are read whole anyway).
+PIECEWISE_FORMATS = ("lvx", "lvx2", "las", "livox_csv", "rosbag")
+
+
 def load_and_run(args, methods):
-    """(the recording read, the Study of its runner with ``methods``) for a command's options."""
+    """The Study of the runner of the recording a command names, with ``methods``. A recording
+    the runner is to be found in, in a format read chunk by chunk, is read in pieces: memory does
+    not grow with its length."""
     from ..extraction import ExtractionConfig
-    from ..mounting import Mounting, recording_to_track
+    from ..io.read import detect_format
+    from ..mounting import Mounting
     from ..study import run_study
 
     early_checks(args)
-    rec = read_input(args)
-    if len(rec) == 0:
-        raise ValueError(f"{args.input}: the file holds no points")
+    path = check_input_file(args.input, folder_ok=True)
     mount = Mounting.parse(args.mount) if args.mount else None
-    pts, t, mount = recording_to_track(rec, mount, sensor_axes=not args.track_axes)
     extraction = None
     if args.lane_box:
         v = parse_lane_box(args.lane_box)
         extraction = ExtractionConfig(lane_box=((v[0], v[1]), (v[2], v[3]), (v[4], v[5])))
-    study = run_study(points=pts, times=t, methods=methods, config=chain_config(args),
-                      selection="given" if args.no_extract else "extraction", extraction=extraction,
-                      t0=float(t.min()), check_plausible=not args.allow_implausible)
-    study.mounting = mount
-    return rec, study
+    fmt = args.input_format or detect_format(path)
+    chunked = not args.no_extract and fmt in PIECEWISE_FORMATS
+    pieces = _track_pieces(args, path, fmt, mount, chunked)
+    kw = dict(methods=methods, config=chain_config(args), extraction=extraction,
+              check_plausible=not args.allow_implausible)
+    if chunked:
+        study = run_study(pieces=pieces, **kw)
+    else:
+        pts, t = next(iter(pieces()))
+        study = run_study(points=pts, times=t, selection="given" if args.no_extract else "extraction",
+                          t0=float(t.min()), **kw)
+    study.mounting = pieces.mounting
+    return study
+
+
+def _track_pieces(args, path, fmt, mount, chunked):
+    """A callable giving the recording's real returns in track axes as (points, times) pieces
+    (one piece where not ``chunked``); ``.mounting`` is the mounting used."""
+    from ..io.read import iter_chunks, read
+    from ..mounting import recording_to_track
+
+    def pieces():
+        records = 0
+        chunks = iter_chunks(path, format=fmt, **reader_options(args)) if chunked else \
+            iter([read(path, format=fmt, **reader_options(args))])
+        for chunk in chunks:
+            records += len(chunk)
+            if not chunked and records == 0:
+                break
+            pts, t, used = recording_to_track(chunk, pieces.mounting or mount, sensor_axes=not args.track_axes)
+            pieces.mounting = pieces.mounting or used
+            yield pts, t
+        if records == 0:
+            raise ValueError(f"{args.input}: the file holds no points")
+
+    pieces.mounting = None
+    return pieces
 
 
 def sprint_analysis(points, times, **options):

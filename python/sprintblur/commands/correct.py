@@ -106,7 +106,7 @@ def run(args) -> int:
     if getattr(args, "streaming", False):
         return run_streaming(args)
     check_output(args)
-    rec, job = load_and_run(args, [args.method])
+    job = load_and_run(args, [args.method])
     result = job.results[args.method]
     fmt = args.format or (None if args.one_file else "pcd")
     written = write_frames(args.output, result.frames, format=fmt, one_file=args.one_file,

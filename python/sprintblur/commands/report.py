@@ -45,7 +45,7 @@ def run(args) -> int:
 
     frames = parse_frames(args.frames)
     check_output_folder(args.output, args.overwrite, [args.input])
-    rec, job = load_and_run(args, list(METHODS))
+    job = load_and_run(args, list(METHODS))
     sprint, note = sprint_analysis(job.points, job.times)
     out = write_report(args.output, job.results, show_frames=frames, notes=job.notes + [note],
                        overwrite=args.overwrite, protect=[args.input], sprint=sprint)
