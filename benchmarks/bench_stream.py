@@ -1,11 +1,12 @@
-"""The whole stream as a user runs it: read an LVX file, drop the no-return records, track axes,
-find the runner in the full scene, the chain (``sprintblur correct``'s job, one method).
+"""The whole stream as a user runs it: ``sprintblur correct``'s job (``load_and_run``, one method):
+the LVX file read in pieces, the no-return records dropped, track axes, the runner found in the
+full scene, the chain.
 
 Prints, for the default recording (5.3 s) and for a 60 s Tele-15 file made by laying the
 default recording's packages end to end (the runner starts again every 5.3 s; the plausibility
-check is off for it): CPU seconds per stage, the stream's length over the CPU time (x real
-time, one core's worth when run under ``taskset -c 0``), and the peak resident memory of a
-fresh process doing the job (VmHWM).
+check is off for it): CPU seconds of the job and of reading alone, the stream's length over the
+job's CPU time (x real time, one core's worth when run under ``taskset -c 0``), and the peak
+resident memory of a fresh process doing the job (VmHWM).
 
     python benchmarks/bench_stream.py [--json out.json] [--seconds 60]
 """
@@ -44,24 +45,29 @@ def tiled_lvx(src: str, dest: str, seconds: float) -> float:
 
 
 def job(path: str, check_plausible: bool = True) -> dict:
-    """CPU seconds of each stage of the job on ``path``."""
-    from sprintblur.io.read import read
+    """CPU seconds of the job on ``path`` as ``sprintblur correct`` runs it (``load_and_run``: the
+    file read in pieces, track axes, extraction, the chain), and of reading the file alone."""
+    from sprintblur.cli import build_parser
+    from sprintblur.commands._common import load_and_run
+    from sprintblur.io.read import iter_chunks
     from sprintblur.mounting import recording_to_track
-    from sprintblur.study import run_study
 
     cpu = {}
     c = time.process_time()
-    rec = read(path)
+    for chunk in iter_chunks(path):
+        pass
     cpu["read"] = time.process_time() - c
     c = time.process_time()
-    pts, t, _ = recording_to_track(rec)
-    cpu["track_axes"] = time.process_time() - c
-    del rec
+    for chunk in iter_chunks(path):
+        recording_to_track(chunk)
+    cpu["read_and_track_axes"] = time.process_time() - c
+    argv = ["correct", path, "-o", os.devnull] + ([] if check_plausible else ["--allow-implausible"])
+    args = build_parser().parse_args(argv)
     c = time.process_time()
-    study = run_study(points=pts, times=t, methods=["proposed"], t0=float(t.min()), check_plausible=check_plausible)
-    cpu["extraction_and_chain"] = time.process_time() - c
+    study = load_and_run(args, ["proposed"])
+    cpu["job"] = time.process_time() - c
     r = study.results["proposed"]
-    cpu["chain"] = sum(r.timings.values())   # wall time of the chain's stages, inside the above
+    cpu["chain"] = sum(r.timings.values())   # wall time of the chain's stages, inside the job
     cpu["frames"] = r.n_frames
     return cpu
 
@@ -91,13 +97,11 @@ def main():
         for name, path, span, plausible in (("default", default, 5.3, True), ("long", long_path, long_s, False)):
             runs = [job(path, plausible) for _ in range(args.repeats)]
             med = {k: float(np.median([r[k] for r in runs])) for k in runs[0]}
-            total = med["read"] + med["track_axes"] + med["extraction_and_chain"]
-            med.update(seconds=span, cpu_total=total, x_real_time=span / total,
-                       peak_mb=peak_memory(path, plausible))
+            med.update(seconds=span, x_real_time=span / med["job"], peak_mb=peak_memory(path, plausible))
             out[name] = med
-            print(f"{name:8s} {span:6.1f} s: read {med['read']:.3f}, track axes {med['track_axes']:.3f}, "
-                  f"extraction + chain {med['extraction_and_chain']:.3f} (chain {med['chain']:.3f}) CPU s; "
-                  f"{med['x_real_time']:.2f}x real time; peak {med['peak_mb']:.0f} MB", flush=True)
+            print(f"{name:8s} {span:6.1f} s: job {med['job']:.3f} CPU s ({med['x_real_time']:.2f}x real time; "
+                  f"reading alone {med['read']:.3f}, with track axes {med['read_and_track_axes']:.3f}; "
+                  f"chain {med['chain']:.3f}); peak {med['peak_mb']:.0f} MB", flush=True)
     out["load_average"] = os.getloadavg()
     if args.json:
         with open(args.json, "w") as f:

@@ -28,7 +28,7 @@ std::uint64_t mix(const std::int64_t k[3]) {
 }  // namespace
 
 VoxelOccupancy::VoxelOccupancy(double voxel_size, double window, double t0)
-    : size_(voxel_size), window_(window), t0_(t0), table_(1024) {
+    : size_(voxel_size), window_(window), t0_(t0), table_(1024, Entry{{0, 0, 0}, kNoVoxel}) {
   if (!(std::isfinite(voxel_size) && voxel_size > 0.0))
     throw std::invalid_argument("voxel_size must be a finite number > 0, got " + std::to_string(voxel_size));
   if (!(std::isfinite(window) && window > 0.0))
@@ -50,20 +50,20 @@ std::size_t VoxelOccupancy::slot_of(const std::int64_t key[3]) const { return sl
 std::size_t VoxelOccupancy::slot_of(const std::int64_t key[3], std::uint64_t hash) const {
   const std::size_t mask = table_.size() - 1;
   std::size_t s = static_cast<std::size_t>(hash) & mask;
-  while (table_[s].count != 0 &&
+  while (table_[s].id != kNoVoxel &&
          (table_[s].key[0] != key[0] || table_[s].key[1] != key[1] || table_[s].key[2] != key[2]))
     s = (s + 1) & mask;
   return s;
 }
 
 void VoxelOccupancy::grow() {
-  std::vector<Entry> old(table_.size() * 2);
+  std::vector<Entry> old(table_.size() * 2, Entry{{0, 0, 0}, kNoVoxel});
   old.swap(table_);
   for (const Entry& e : old)
-    if (e.count != 0) table_[slot_of(e.key)] = e;
+    if (e.id != kNoVoxel) table_[slot_of(e.key)] = e;
 }
 
-void VoxelOccupancy::add(CloudView cloud, const double* times) {
+void VoxelOccupancy::add(CloudView cloud, const double* times, std::uint32_t* ids) {
   // Every value checked before anything is counted, so a refused piece leaves no trace.
   check_cells(cloud);
   for (std::size_t i = 0; i < cloud.size; ++i)
@@ -89,17 +89,22 @@ void VoxelOccupancy::add(CloudView cloud, const double* times) {
         have_last_ = true;
       }
       std::size_t s = slot_of(keys[j], hashes[j]);
-      if (table_[s].count == 0) {
-        if (2 * (used_ + 1) > table_.size()) {
+      std::uint32_t id = table_[s].id;
+      if (id == kNoVoxel) {
+        if (count_.size() + 1 >= kNoVoxel) throw std::invalid_argument("more than 2^32 - 2 voxels");
+        if (2 * (count_.size() + 1) > table_.size()) {
           grow();
           s = slot_of(keys[j], hashes[j]);
         }
-        table_[s] = Entry{{keys[j][0], keys[j][1], keys[j][2]}, runs_, 1};
-        ++used_;
-      } else if (table_[s].last_run != runs_) {
-        table_[s].last_run = runs_;
-        ++table_[s].count;
+        id = static_cast<std::uint32_t>(count_.size());
+        table_[s] = Entry{{keys[j][0], keys[j][1], keys[j][2]}, id};
+        count_.push_back(1);
+        last_run_.push_back(runs_);
+      } else if (last_run_[id] != runs_) {
+        last_run_[id] = runs_;
+        ++count_[id];
       }
+      if (ids != nullptr) ids[i] = id;
     }
   }
 }
@@ -122,7 +127,18 @@ std::uint64_t VoxelOccupancy::windows() const {
 
 std::size_t VoxelOccupancy::voxels() const {
   std::lock_guard<std::mutex> lock(mutex_);
-  return used_;
+  return count_.size();
+}
+
+void VoxelOccupancy::static_of_ids(const std::uint32_t* ids, std::size_t n, double fraction, std::uint8_t* out) const {
+  if (!std::isfinite(fraction)) throw std::invalid_argument("static_fraction must be finite");
+  std::lock_guard<std::mutex> lock(mutex_);
+  for (std::size_t i = 0; i < n; ++i)
+    if (ids[i] >= count_.size())
+      throw std::invalid_argument("voxel id " + std::to_string(ids[i]) + " (row " + std::to_string(i) +
+                                  ") is not one of the " + std::to_string(count_.size()) + " voxels");
+  const double need = fraction * static_cast<double>(runs_);
+  for (std::size_t i = 0; i < n; ++i) out[i] = static_cast<double>(count_[ids[i]]) >= need ? 1 : 0;
 }
 
 void VoxelOccupancy::window_counts(CloudView cloud, std::uint32_t* out) const {

@@ -156,9 +156,14 @@ class RunnerFollower:
         return chosen, centroid
 
 
+# Pieces kept between the two passes up to this many points (about 400 MB of float64 points and
+# times, a minute of a Tele-15): a longer stream is read twice instead, so memory stays bounded.
+KEEP_POINTS = 12_000_000
+
+
 def extract_runner_pieces(pieces, config: Optional[ExtractionConfig] = None, frame_duration: float = 0.05,
                           t0: Optional[float] = None, n_frames: Optional[int] = None,
-                          keep_points: int = 4_000_000) -> Optional[ExtractionResult]:
+                          keep_points: int = KEEP_POINTS) -> Optional[ExtractionResult]:
     """``extract_runner`` over a stream read piece by piece, with memory that does not grow with
     its length: the same frames, runner indices and centroids.
 
@@ -186,9 +191,12 @@ def extract_runner_pieces(pieces, config: Optional[ExtractionConfig] = None, fra
             continue
         if occupancy is None:
             occupancy = background_model(cfg.voxel_size, cfg.window, float(t[0]))
-        occupancy.add(data, t)
-        if kept is not None:
-            kept = kept + [(data, t)] if summary.count <= keep_points else None
+        if kept is not None and summary.count <= keep_points:
+            # Kept with each point's voxel id: the second pass needs no lookups.
+            kept.append((data, t, occupancy.add(data, t, return_ids=True)))
+        else:
+            kept = None
+            occupancy.add(data, t)
     if summary.count == 0 or not (summary.span / 6.0 >= cfg.window):
         return None
     start = summary.first if t0 is None else float(t0)
@@ -215,11 +223,16 @@ def extract_runner_pieces(pieces, config: Optional[ExtractionConfig] = None, fra
     pending = None   # (frame number, candidate parts) of the last frame seen, perhaps not yet whole
     offset = 0
     for piece in (iter(kept) if kept is not None else pieces()):
-        data, t = piece if kept is not None else _checked_piece(piece)
+        if kept is not None:
+            data, t, ids = piece
+            static = occupancy.static_of_ids(ids, cfg.static_fraction)
+        else:
+            data, t = _checked_piece(piece)
+            static = occupancy.static_mask(data, cfg.static_fraction)
         n = t.size
         if n == 0:
             continue
-        candidate = ~occupancy.static_mask(data, cfg.static_fraction)
+        candidate = ~static
         if box is not None:
             candidate &= ((data >= box[:, 0]) & (data <= box[:, 1])).all(axis=1)
         # Frame numbers placed by the edges start + k * d, as split_checked places them.

@@ -1,6 +1,7 @@
 // The background model against a direct count of windows per voxel.
 #include <catch2/catch.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <map>
 #include <random>
@@ -68,8 +69,17 @@ TEST_CASE("window counts per voxel match a direct count, added whole or in piece
   whole.window_counts(CloudView{pts.data(), n}, c1.data());
   pieces.window_counts(CloudView{pts.data(), n}, c2.data());
   CHECK(c1 == c2);
-  std::vector<std::uint8_t> mask(n);
+  std::vector<std::uint8_t> mask(n), by_id(n);
   whole.static_mask(CloudView{pts.data(), n}, 0.5, mask.data());
+  // The ids handed out while adding give the same mask without looking the voxels up again.
+  VoxelOccupancy with_ids(size, window, t0);
+  std::vector<std::uint32_t> ids(n);
+  with_ids.add(CloudView{pts.data(), n}, t.data(), ids.data());
+  with_ids.static_of_ids(ids.data(), n, 0.5, by_id.data());
+  CHECK(by_id == mask);
+  CHECK(*std::max_element(ids.begin(), ids.end()) + 1 == with_ids.voxels());
+  const std::uint32_t stray = static_cast<std::uint32_t>(with_ids.voxels());
+  CHECK_THROWS_AS(with_ids.static_of_ids(&stray, 1, 0.5, by_id.data()), std::invalid_argument);
   for (std::size_t i = 0; i < n; ++i) {
     const unsigned want = expect.at(key_of(&pts[3 * i], size));
     REQUIRE(c1[i] == want);

@@ -113,3 +113,19 @@ def test_background_model_refuses_bad_input():
         model.add(np.zeros((2, 3)), np.array([0.0, np.nan]))
     with pytest.raises(ValueError, match="too small"):
         background_model(1e-300, 0.5, 0.0).add(np.ones((1, 3)), np.zeros(1))
+
+
+def test_voxel_ids_give_the_static_mask_and_bad_ids_are_refused():
+    from sprintblur.extraction import background_model
+
+    rng = np.random.default_rng(2)
+    pts = rng.normal(0, 2, (5000, 3))
+    t = np.sort(rng.uniform(0, 6, 5000))
+    model = background_model(0.5, 0.5, 0.0)
+    ids = model.add(pts, t, return_ids=True)
+    assert ids.dtype == np.uint32 and ids.max() + 1 == model.voxels
+    np.testing.assert_array_equal(model.static_of_ids(ids, 0.3), model.static_mask(pts, 0.3))
+    with pytest.raises(ValueError, match="not one of the"):
+        model.static_of_ids(np.array([model.voxels], np.uint32), 0.5)
+    with pytest.raises(ValueError, match="uint32 array"):
+        model.static_of_ids(ids.astype(np.int64), 0.5)

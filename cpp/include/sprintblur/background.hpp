@@ -25,8 +25,12 @@ class VoxelOccupancy {
   VoxelOccupancy(double voxel_size, double window, double t0);
 
   // times: one finite value a point. Coordinates as in sprintblur/limits.hpp; a voxel size so
-  // small that a cell number reaches 2^62 is refused (std::invalid_argument).
-  void add(CloudView cloud, const double* times);
+  // small that a cell number reaches 2^62 is refused (std::invalid_argument). ids: where given,
+  // each point's voxel number (0, 1, ... in order of first sight), for static_of_ids().
+  void add(CloudView cloud, const double* times, std::uint32_t* ids = nullptr);
+  // out[i] = 1 where voxel ids[i] was occupied in >= fraction * windows() windows; an id that is
+  // not a voxel's is refused (std::invalid_argument).
+  void static_of_ids(const std::uint32_t* ids, std::size_t n, double fraction, std::uint8_t* out) const;
 
   std::uint64_t windows() const;
   std::size_t voxels() const;
@@ -36,10 +40,10 @@ class VoxelOccupancy {
   void window_counts(CloudView cloud, std::uint32_t* out) const;
 
  private:
+  static constexpr std::uint32_t kNoVoxel = 0xFFFFFFFFu;  // an empty slot
   struct Entry {
     std::int64_t key[3];
-    std::uint64_t last_run;
-    std::uint32_t count;  // 0: an empty slot
+    std::uint32_t id;
   };
   // Coordinates in range and every cell number below 2^62 (else std::invalid_argument).
   void check_cells(CloudView cloud) const;
@@ -56,14 +60,18 @@ class VoxelOccupancy {
     for (std::size_t b = 0; b < cloud.size; b += kBlock) {
       const std::size_t m = cloud.size - b < kBlock ? cloud.size - b : kBlock;
       hashes_of(cloud, b, m, keys, hashes);
-      for (std::size_t j = 0; j < m; ++j) f(b + j, table_[slot_of(keys[j], hashes[j])].count);
+      for (std::size_t j = 0; j < m; ++j) {
+        const std::uint32_t id = table_[slot_of(keys[j], hashes[j])].id;
+        f(b + j, id == kNoVoxel ? 0u : count_[id]);
+      }
     }
   }
   void grow();
 
   double size_, window_, t0_;
   std::vector<Entry> table_;  // open addressing, a power of two, at most half full
-  std::size_t used_ = 0;
+  std::vector<std::uint32_t> count_;      // by voxel id: windows it was occupied in
+  std::vector<std::uint64_t> last_run_;   // by voxel id: the last window it was seen in
   std::uint64_t runs_ = 0;
   bool have_last_ = false;
   double last_window_ = 0.0;
