@@ -141,6 +141,22 @@ def decode_records(records, data_type: int, generation: int = 1) -> dict:
     k = RETURNS[data_type]
     scale = 0.001 if generation == 1 else 1.0
     suffixes = [""] if k == 1 else [str(i) for i in range(1, k + 1)]
+    shape = records.shape
+    if not shape:
+        raise ValueError("records must be an array of at least one dimension")
+    if k == 1 and data_type not in SPHERICAL:
+        # One return a record: the columns written into place, no stacking copies.
+        points = np.empty(shape + (3,), np.float64)
+        for j, a in enumerate("xyz"):
+            np.multiply(records[a], scale, out=points[..., j])
+        return {
+            "points": points.reshape(-1, 3),
+            "reflectivity": records["reflectivity"].reshape(-1).astype(np.uint8),
+            "tag": (records["tag"].reshape(-1).astype(np.uint8) if "tag" in dt.names
+                    else np.zeros(records.size, np.uint8)),
+            "return_index": np.zeros(records.size, np.uint8),
+            "record": np.broadcast_to(np.arange(shape[-1], dtype=np.int64), shape).reshape(-1).copy(),
+        }
     pts, refl, tag = [], [], []
     for s in suffixes:
         if data_type in SPHERICAL:
@@ -149,9 +165,6 @@ def decode_records(records, data_type: int, generation: int = 1) -> dict:
             pts.append(np.stack([records[a + s].astype(np.float64) * scale for a in "xyz"], axis=-1))
         refl.append(records["reflectivity" + s])
         tag.append(records["tag" + s] if ("tag" + s) in dt.names else np.zeros(records.shape, np.uint8))
-    shape = records.shape
-    if not shape:
-        raise ValueError("records must be an array of at least one dimension")
     # Stack returns on a new axis after the record axis, then flatten: returns stay adjacent.
     return {
         "points": np.stack(pts, axis=-2).reshape(-1, 3),
