@@ -37,11 +37,15 @@ void mean_knn_distances(const NeighborIndex& index, std::size_t neighbours, bool
 }
 
 // The runs of positions of the 3x3x3 cells around every cell (by dz, then dy; empty ones left
-// out): cell c's are runs[first[c], first[c + 1]). Found by sliding along each row of cells, as
-// the cells come in key order, rather than by a search per row and cell.
+// out): cell c's are runs[first[c], first[c + 1]). The cells come in key order, so each of the
+// nine rows around a row of cells is walked along once, cell by cell, rather than searched for
+// every cell. For a dense grid (a table of rows).
 struct CellRuns {
   std::vector<std::pair<std::uint32_t, std::uint32_t>> runs;
   std::vector<std::uint32_t> first;
+  // Per run, the faces of the cell that its row lies beyond: 1 below in y, 2 above in y, 4 below
+  // in z, 8 above in z.
+  std::vector<std::uint8_t> beyond;
   double mean_candidates = 0.0;  // the mean number of points in the 3x3x3 cells around a point
   std::size_t max_candidates = 0;
 };
@@ -50,32 +54,47 @@ CellRuns cell_runs(const UniformGrid& grid) {
   CellRuns out;
   const std::vector<UniformGrid::Cell>& cells = grid.cells();
   const std::size_t n = grid.size();
-  std::vector<std::int32_t> cx(n);  // the x cell of every position, as the grid has it
-  for (std::size_t p = 0; p < n; ++p) cx[p] = grid.cell_of(grid.x()[p], 0);
+  // The first cell of every row (y, z), key y + dim_y z: row_cell[key] .. row_cell[key + 1].
+  const std::size_t dim_y = static_cast<std::size_t>(grid.dim(1)), rows = dim_y * static_cast<std::size_t>(grid.dim(2));
+  std::vector<std::uint32_t> row_cell(rows + 1, static_cast<std::uint32_t>(cells.size()));
+  for (std::size_t c = cells.size(); c-- > 0;)
+    row_cell[static_cast<std::size_t>(cells[c].c[1]) + dim_y * static_cast<std::size_t>(cells[c].c[2])] =
+        static_cast<std::uint32_t>(c);
+  for (std::size_t r = rows; r-- > 0;) row_cell[r] = std::min(row_cell[r], row_cell[r + 1]);
   out.first.reserve(cells.size() + 1);
   out.runs.reserve(9 * cells.size());
+  out.beyond.reserve(9 * cells.size());
   double total = 0.0;
-  std::uint32_t row_end[9], lo[9], hi[9];
+  std::uint32_t lo[9], hi[9], row_end[9];  // cells
   for (std::size_t c = 0; c < cells.size(); ++c) {
     const UniformGrid::Cell& cell = cells[c];
     if (c == 0 || cell.c[1] != cells[c - 1].c[1] || cell.c[2] != cells[c - 1].c[2]) {
       int r = 0;
       for (std::int64_t dz = -1; dz <= 1; ++dz)
         for (std::int64_t dy = -1; dy <= 1; ++dy, ++r) {
-          const auto row = grid.row(cell.c[1] + dy, cell.c[2] + dz);
-          lo[r] = hi[r] = row.first;
-          row_end[r] = row.second;
+          const std::int64_t y = cell.c[1] + dy, z = cell.c[2] + dz;
+          if (y < 0 || y >= grid.dim(1) || z < 0 || z >= grid.dim(2)) {
+            lo[r] = hi[r] = row_end[r] = 0;
+            continue;
+          }
+          const std::size_t key = static_cast<std::size_t>(y) + dim_y * static_cast<std::size_t>(z);
+          lo[r] = hi[r] = row_cell[key];
+          row_end[r] = row_cell[key + 1];
         }
     }
     out.first.push_back(static_cast<std::uint32_t>(out.runs.size()));
     std::size_t m = 0;
     for (int r = 0; r < 9; ++r) {
-      while (lo[r] < row_end[r] && cx[lo[r]] < cell.c[0] - 1) ++lo[r];
+      while (lo[r] < row_end[r] && cells[lo[r]].c[0] < cell.c[0] - 1) ++lo[r];
       if (hi[r] < lo[r]) hi[r] = lo[r];
-      while (hi[r] < row_end[r] && cx[hi[r]] <= cell.c[0] + 1) ++hi[r];
+      while (hi[r] < row_end[r] && cells[hi[r]].c[0] <= cell.c[0] + 1) ++hi[r];
       if (lo[r] < hi[r]) {
-        out.runs.emplace_back(lo[r], hi[r]);
-        m += hi[r] - lo[r];
+        const std::uint32_t b = cells[lo[r]].begin, e = cells[hi[r] - 1].end;
+        out.runs.emplace_back(b, e);
+        const int dy = r % 3 - 1, dz = r / 3 - 1;
+        out.beyond.push_back(static_cast<std::uint8_t>((dy < 0 ? 1 : 0) | (dy > 0 ? 2 : 0) | (dz < 0 ? 4 : 0) |
+                                                       (dz > 0 ? 8 : 0)));
+        m += e - b;
       }
     }
     out.max_candidates = std::max(out.max_candidates, m);
@@ -312,29 +331,44 @@ __attribute__((target("avx2"))) std::size_t compress_avx2(const double* v, std::
   return kept;
 }
 
-// Bit i: lane i of (a0, a1, a2, a3) compares true with x.
-template <int P>
-__attribute__((target("avx2"))) inline unsigned mask16(__m256d a0, __m256d a1, __m256d a2, __m256d a3, __m256d x) {
-  return static_cast<unsigned>(_mm256_movemask_pd(_mm256_cmp_pd(a0, x, P))) |
-         static_cast<unsigned>(_mm256_movemask_pd(_mm256_cmp_pd(a1, x, P))) << 4 |
-         static_cast<unsigned>(_mm256_movemask_pd(_mm256_cmp_pd(a2, x, P))) << 8 |
-         static_cast<unsigned>(_mm256_movemask_pd(_mm256_cmp_pd(a3, x, P))) << 12;
+// The ranks of the lanes of a[] against values 4 JV .. 4 JV + 3 (those below m): rank of p =
+// #{j < p: v_j <= v_p} + #{j > p: v_j < v_p}, the same permutation as sort16_avx512's.
+template <unsigned JV>
+__attribute__((target("avx2"))) inline void rank_against(const __m256d a[4], __m256i c[4], const double* all,
+                                                         std::size_t m) {
+  for (unsigned l = 0; l < 4 && 4 * JV + l < m; ++l) {
+    const __m256d x = _mm256_set1_pd(all[4 * JV + l]);
+    for (unsigned i = 0; i < 4; ++i) {
+      __m256d hit;
+      if (i < JV) {
+        hit = _mm256_cmp_pd(x, a[i], _CMP_LT_OQ);
+      } else if (i > JV) {
+        hit = _mm256_cmp_pd(x, a[i], _CMP_LE_OQ);
+      } else {  // lanes after l: <=, the others (l itself included) <
+        const __m256d after = _mm256_castsi256_pd(
+            _mm256_cmpgt_epi64(_mm256_setr_epi64x(0, 1, 2, 3), _mm256_set1_epi64x(static_cast<long long>(l))));
+        hit = _mm256_blendv_pd(_mm256_cmp_pd(x, a[i], _CMP_LT_OQ), _mm256_cmp_pd(x, a[i], _CMP_LE_OQ), after);
+      }
+      c[i] = _mm256_sub_epi64(c[i], _mm256_castpd_si256(hit));
+    }
+  }
 }
 
-// As sort16_avx512 (rank = smaller ones + equal ones before), the ranks from comparison masks;
-// out[0, m) is written.
-__attribute__((target("avx2,popcnt"))) void sort16_avx2(const double* v, std::size_t m, double* out) {
+// As sort16_avx512, the ranks counted in vectors; out[0, m) is written.
+__attribute__((target("avx2"))) void sort16_avx2(const double* v, std::size_t m, double* out) {
   alignas(32) double all[16];
   const double inf = std::numeric_limits<double>::infinity();
   for (std::size_t j = 0; j < 16; ++j) all[j] = j < m ? v[j] : inf;
-  const __m256d a0 = _mm256_load_pd(all), a1 = _mm256_load_pd(all + 4), a2 = _mm256_load_pd(all + 8),
-                a3 = _mm256_load_pd(all + 12);
-  for (unsigned j = 0; j < m; ++j) {
-    const __m256d x = _mm256_set1_pd(all[j]);
-    const unsigned lt = mask16<_CMP_LT_OQ>(a0, a1, a2, a3, x);
-    const unsigned eq = mask16<_CMP_EQ_OQ>(a0, a1, a2, a3, x) & ((1u << j) - 1u);
-    out[__builtin_popcount(lt) + __builtin_popcount(eq)] = all[j];
-  }
+  const __m256d a[4] = {_mm256_load_pd(all), _mm256_load_pd(all + 4), _mm256_load_pd(all + 8),
+                        _mm256_load_pd(all + 12)};
+  __m256i c[4] = {_mm256_setzero_si256(), _mm256_setzero_si256(), _mm256_setzero_si256(), _mm256_setzero_si256()};
+  rank_against<0>(a, c, all, m);
+  rank_against<1>(a, c, all, m);
+  rank_against<2>(a, c, all, m);
+  rank_against<3>(a, c, all, m);
+  alignas(32) std::int64_t rank[16];
+  for (int i = 0; i < 4; ++i) _mm256_store_si256(reinterpret_cast<__m256i*>(rank + 4 * i), c[i]);
+  for (std::size_t p = 0; p < m; ++p) out[rank[p]] = all[p];
 }
 #else
 void sort16_avx512(const double*, std::size_t, double*) {}
@@ -496,28 +530,52 @@ bool grid_mean_knn_distances(CloudView cloud, std::size_t neighbours, bool skip_
       }
       return kept;
     };
+    // The distances from q to the candidates of the runs whose rows can hold a point within
+    // `bound`, into d2 (m of them), and those <= bound into near; returns how many those are. A
+    // row past a face of the point's own cell is left out where the gap to that face (on the safe
+    // side of every rounding, as the clearance) squared is beyond the bound: none of its points
+    // could pass.
+    std::pair<std::uint32_t, std::uint32_t> use[9];
+    auto within = [&](const std::pair<std::uint32_t, std::uint32_t>* runs, const std::uint8_t* beyond,
+                      std::size_t run_count, const double* q, const double* face2, double bound, std::size_t& m) {
+      const unsigned out = (face2[0] > bound ? 1u : 0u) | (face2[1] > bound ? 2u : 0u) |
+                           (face2[2] > bound ? 4u : 0u) | (face2[3] > bound ? 8u : 0u);
+      std::size_t u = 0;
+      for (std::size_t r = 0; r < run_count; ++r) {
+        use[u] = runs[r];
+        u += (beyond[r] & out) == 0 ? 1 : 0;
+      }
+      if (wide_simd) return distances_within_avx512(X, Y, Z, use, u, q, bound, d2.data(), near.data(), m);
+      if (avx2) return distances_within_avx2(X, Y, Z, use, u, q, bound, d2.data(), near.data(), m);
+      m = distances(q, use, u);
+      return compress(d2.data(), m, bound, near.data());
+    };
     double guess = inf;  // carried along: consecutive cells are neighbours along x
     for (std::size_t c = begin; c < end; ++c) {
       const UniformGrid::Cell& cell = cells[c];
       const std::pair<std::uint32_t, std::uint32_t>* runs = around.runs.data() + around.first[c];
+      const std::uint8_t* beyond = around.beyond.data() + around.first[c];
       const std::size_t run_count = around.first[c + 1] - around.first[c];
       for (std::uint32_t p = cell.begin; p < cell.end; ++p) {
         const double q[3] = {X[p], Y[p], Z[p]};
         const double clear = clearance(cell, 1, q);
+        // The squared gaps to the faces of the own cell across y and z (as the clearance's).
+        double face2[4];
+        for (int a = 1; a <= 2; ++a) {
+          const double c = grid.cell_size(a), t = q[a] - grid.origin(a);
+          const double below = std::max(0.0, (t - static_cast<double>(cell.c[a]) * c) * (1.0 - 1e-9) - margin_max);
+          const double above =
+              std::max(0.0, (static_cast<double>(cell.c[a] + 1) * c - t) * (1.0 - 1e-9) - margin_max);
+          face2[2 * a - 2] = below * below;
+          face2[2 * a - 1] = above * above;
+        }
         std::size_t found = 0;
         // First within a guess from the last point of the cell (nearby, so a similar k-th
         // distance), then within the clearance itself.
         const double certain = clear * clear;
         const double first = std::min(certain, guess);
-        std::size_t m = 0, kept = 0;
-        if (wide_simd) {
-          kept = distances_within_avx512(X, Y, Z, runs, run_count, q, first, d2.data(), near.data(), m);
-        } else if (avx2) {
-          kept = distances_within_avx2(X, Y, Z, runs, run_count, q, first, d2.data(), near.data(), m);
-        } else {
-          m = distances(q, runs, run_count);
-          kept = compress(d2.data(), m, first, near.data());
-        }
+        std::size_t m = 0;
+        std::size_t kept = within(runs, beyond, run_count, q, face2, first, m);
         const double* sorted = best.data();
         if (clear == inf) {
           found = select(d2.data(), m);
@@ -529,7 +587,7 @@ bool grid_mean_knn_distances(CloudView cloud, std::size_t neighbours, bool skip_
           if (kept < neighbours && first != certain) {
             low = first;
             low_count = kept;
-            kept = compress(d2.data(), m, certain, near.data());
+            kept = within(runs, beyond, run_count, q, face2, certain, m);
             bound = certain;
           }
           if (kept >= neighbours) {

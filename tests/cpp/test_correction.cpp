@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <numeric>
 #include <random>
@@ -11,6 +12,7 @@
 
 #include "clouds.hpp"
 #include "sprintblur/correction.hpp"
+#include "sprintblur/cpu_features.hpp"
 
 using namespace sprintblur;
 using namespace testing_clouds;
@@ -87,4 +89,88 @@ TEST_CASE("threaded and single-threaded corrections agree", "[parallel][correcti
   constrained_centroid(view(c), {0.1, 0.03, 0.03}, a.data(), nullptr, 1);
   constrained_centroid(view(c), {0.1, 0.03, 0.03}, b.data(), nullptr, 4);
   CHECK(a == b);
+}
+
+namespace {
+std::vector<Kernels> kernel_sets() {
+  std::vector<Kernels> sets{Kernels::Scalar};
+  if (cpu_kernels() >= Kernels::Avx2) sets.push_back(Kernels::Avx2);
+  if (cpu_kernels() >= Kernels::Avx512) sets.push_back(Kernels::Avx512);
+  return sets;
+}
+
+struct KernelCap {
+  Kernels previous;
+  explicit KernelCap(Kernels cap) : previous(limit_kernels(cap)) {}
+  ~KernelCap() { limit_kernels(previous); }
+};
+
+bool same_bits(const std::vector<double>& a, const std::vector<double>& b) {
+  return a.size() == b.size() && std::memcmp(a.data(), b.data(), sizeof(double) * a.size()) == 0;
+}
+
+// A lattice whose zeros are signed both ways, and a pair in neighbouring cells that fails its tests.
+Cloud signed_zero_lattice() {
+  Cloud c = grid(7, 5, 9, 0.04);
+  for (std::size_t i = 0; i < c.size(); ++i) {
+    c[i] += (i % 3 == 0 ? 5.0 : i % 3 == 1 ? -0.08 : -0.16);
+    if (std::fabs(c[i]) < 1e-12) c[i] = (i / 3) % 2 ? -0.0 : 0.0;
+  }
+  c.insert(c.end(), {-0.5, 0.0, 0.0, -0.0, -0.0, -0.0});
+  return c;
+}
+}  // namespace
+
+TEST_CASE("the correction gives the scalar kernels' results bit for bit with every kernel set",
+          "[correction][simd]") {
+  // 6,000 points run on several threads (the slabs in parallel, no lanes stored past a run); on
+  // the 0.25 m lattice the distances and limits tie exactly.
+  const Cloud clouds[] = {gaussian(700, 51), with_duplicates(gaussian(200, 52), 3), grid(8, 6, 10, 0.05),
+                          with_duplicates(grid(6, 5, 7, 0.25), 2), signed_zero_lattice(),
+                          clusters_with_outliers(6000, 53)};
+  const double regions[][3] = {{0.4, 0.05, 0.05}, {0.1, 0.05, 0.05}, {0.2, kInf, kInf}, {0.15, 0.02, 0.08},
+                               {0.5, 0.25, 0.25}};
+  for (const Cloud& c : clouds) {
+    const std::size_t n = c.size() / 3;
+    for (const auto& reg : regions) {
+      const CorrectionRegion region{reg[0], reg[1], reg[2]};
+      std::vector<double> want(c.size());
+      std::vector<std::uint32_t> want_counts(n);
+      {
+        KernelCap cap(Kernels::Scalar);
+        constrained_centroid(view(c), region, want.data(), want_counts.data(), 1);
+      }
+      for (Kernels set : kernel_sets()) {
+        for (int threads : {1, 3}) {
+          INFO("n " << n << " r " << reg[0] << " set " << static_cast<int>(set) << " threads " << threads);
+          KernelCap cap(set);
+          std::vector<double> got(c.size());
+          std::vector<std::uint32_t> counts(n);
+          constrained_centroid(view(c), region, got.data(), counts.data(), threads);
+          CHECK(same_bits(got, want));
+          CHECK(counts == want_counts);
+        }
+      }
+    }
+  }
+}
+
+TEST_CASE("sor_then_correct gives the same bits with every kernel set", "[correction][sor][simd]") {
+  const Cloud clouds[] = {clusters_with_outliers(2000, 54), signed_zero_lattice()};
+  for (const Cloud& c : clouds) {
+    SorCorrection want;
+    {
+      KernelCap cap(Kernels::Scalar);
+      want = sor_then_correct(view(c), 10, 2.0, SorDefinition::Pcl, {0.4, 0.05, 0.05});
+    }
+    for (Kernels set : kernel_sets()) {
+      INFO("n " << c.size() / 3 << " set " << static_cast<int>(set));
+      KernelCap cap(set);
+      const SorCorrection got = sor_then_correct(view(c), 10, 2.0, SorDefinition::Pcl, {0.4, 0.05, 0.05});
+      CHECK(same_bits(got.sor.mean_distance, want.sor.mean_distance));
+      CHECK(got.sor.keep == want.sor.keep);
+      CHECK(same_bits(got.corrected, want.corrected));
+      CHECK(got.counts == want.counts);
+    }
+  }
 }

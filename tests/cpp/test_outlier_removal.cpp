@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <numeric>
 #include <random>
@@ -10,6 +11,7 @@
 #include <vector>
 
 #include "clouds.hpp"
+#include "sprintblur/cpu_features.hpp"
 #include "sprintblur/neighbor_index.hpp"
 #include "sprintblur/outlier_removal.hpp"
 
@@ -132,6 +134,97 @@ TEST_CASE("the cloud SOR's k nearest are brute force's, ties included, bit for b
         wrong += r.mean_distance[i] == sum / k ? 0 : 1;
       }
       CHECK(wrong == 0);
+    }
+  }
+}
+
+namespace {
+// Every kernel set this CPU runs, the scalar one first.
+std::vector<Kernels> kernel_sets() {
+  std::vector<Kernels> sets{Kernels::Scalar};
+  if (cpu_kernels() >= Kernels::Avx2) sets.push_back(Kernels::Avx2);
+  if (cpu_kernels() >= Kernels::Avx512) sets.push_back(Kernels::Avx512);
+  return sets;
+}
+
+// Caps the kernels for a scope.
+struct KernelCap {
+  Kernels previous;
+  explicit KernelCap(Kernels cap) : previous(limit_kernels(cap)) {}
+  ~KernelCap() { limit_kernels(previous); }
+};
+
+bool same_bits(const std::vector<double>& a, const std::vector<double>& b) {
+  return a.size() == b.size() && std::memcmp(a.data(), b.data(), sizeof(double) * a.size()) == 0;
+}
+
+// A wavy sheet (what a LiDAR frame is), on a 5 mm lattice: ties and duplicates everywhere.
+Cloud lattice_sheet(std::size_t n, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  std::normal_distribution<double> g(0.0, 0.01);
+  Cloud c;
+  for (std::size_t i = 0; i < n; ++i) {
+    const double x = 2.0 * u(rng), y = 1.5 * u(rng);
+    const double z = 0.2 * std::sin(3.0 * x) * std::cos(2.0 * y) + g(rng);
+    for (double v : {x, y, z}) c.push_back(std::round(v * 200.0) / 200.0);
+  }
+  return c;
+}
+}  // namespace
+
+TEST_CASE("SOR gives the scalar kernels' results bit for bit with every kernel set", "[sor][grid][simd]") {
+  // The grid path with k + 1 neighbours from 8 to 20 (the small sort up to 16), both definitions,
+  // on clouds with tied and duplicated distances; 6,000 points run on several threads.
+  const Cloud clouds[] = {grid(9, 7, 11, 0.05), with_duplicates(gaussian(400, 31), 3),
+                          with_duplicates(grid(6, 6, 6, 0.1), 2), clusters_with_outliers(3000, 32),
+                          lattice_sheet(2000, 33), lattice_sheet(6000, 34)};
+  const std::vector<Kernels> sets = kernel_sets();
+  INFO("kernel sets on this CPU: " << sets.size());
+  for (const Cloud& c : clouds) {
+    for (int k : {7, 10, 15, 19}) {
+      for (SorDefinition def : {SorDefinition::Pcl, SorDefinition::Open3d}) {
+        SorResult want;
+        {
+          KernelCap cap(Kernels::Scalar);
+          want = statistical_outlier_removal(view(c), k, 2.0, def, 1);
+        }
+        for (Kernels set : sets) {
+          for (int threads : {1, 3}) {
+            INFO("n " << c.size() / 3 << " k " << k << " open3d " << (def == SorDefinition::Open3d) << " set "
+                      << static_cast<int>(set) << " threads " << threads);
+            KernelCap cap(set);
+            const SorResult got = statistical_outlier_removal(view(c), k, 2.0, def, threads);
+            CHECK(same_bits(got.mean_distance, want.mean_distance));
+            CHECK(got.keep == want.keep);
+            CHECK(std::memcmp(&got.threshold, &want.threshold, sizeof(double)) == 0);
+          }
+        }
+      }
+    }
+  }
+}
+
+TEST_CASE("SOR's k nearest are brute force's with every kernel set", "[sor][grid][simd]") {
+  const Cloud clouds[] = {lattice_sheet(1500, 35), with_duplicates(lattice_sheet(400, 36), 2),
+                          clusters_with_outliers(1200, 37)};
+  for (const Cloud& c : clouds) {
+    const std::size_t n = c.size() / 3;
+    std::vector<std::vector<double>> sorted(n);
+    for (std::size_t i = 0; i < n; ++i) sorted[i] = brute_sorted_d2(c, i);
+    for (Kernels set : kernel_sets()) {
+      KernelCap cap(set);
+      for (int k : {10, 15}) {
+        INFO("n " << n << " k " << k << " set " << static_cast<int>(set));
+        const SorResult r = statistical_outlier_removal(view(c), k, 2.0, SorDefinition::Pcl);
+        std::size_t wrong = 0;
+        for (std::size_t i = 0; i < n; ++i) {
+          double sum = 0.0;
+          for (int j = 0; j < k; ++j) sum += std::sqrt(sorted[i][static_cast<std::size_t>(j)]);
+          wrong += r.mean_distance[i] == sum / k ? 0 : 1;
+        }
+        CHECK(wrong == 0);
+      }
     }
   }
 }
