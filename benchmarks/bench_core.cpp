@@ -2,8 +2,9 @@
 // thread CPU time (the machine may be shared), the candidates interleaved round by round.
 // Times SOR (the uniform grid, the kd-tree it replaced, PCL's on the same float cloud, brute force
 // up to 2,000 points), the
-// proposed and previous corrections (grid and kd-tree), SOR + proposed as the chain runs them,
-// and Euclidean clustering (grid and kd-tree); prints ratios against those baselines.
+// proposed and previous corrections (grid and kd-tree), SOR + proposed as the chain runs them
+// (also with the scalar kernels where the CPU has vector ones), and Euclidean clustering (grid
+// and kd-tree); prints ratios against those baselines.
 //   usage: sprintblur_bench [--repeats N] [--sizes 1000,2000,...] [--r 0.4 --yt 0.05 --zt 0.05]
 #include <algorithm>
 #include <cmath>
@@ -24,6 +25,7 @@
 #include "runner_cloud.hpp"
 #include "sprintblur/clustering.hpp"
 #include "sprintblur/correction.hpp"
+#include "sprintblur/cpu_features.hpp"
 #include "sprintblur/neighbor_index.hpp"
 #include "sprintblur/outlier_removal.hpp"
 
@@ -116,14 +118,15 @@ int main(int argc, char** argv) {
   }
   std::printf("single thread, median of %d interleaved runs (CPU time), r_t = %.3f m, y_t = %.3f m, z_t = %.3f m\n",
               repeats, r, yt, zt);
-#if defined(__x86_64__) || defined(__i386__)
-  std::printf("SOR distance kernels: %s\n", __builtin_cpu_supports("avx512f") ? "AVX-512F" : "scalar/SSE2");
-#endif
+  const Kernels kernels = active_kernels();
+  std::printf("SOR and correction kernels: %s\n", kernels == Kernels::Avx512 ? "AVX-512F"
+                                                   : kernels == Kernels::Avx2 ? "AVX2"
+                                                                              : "scalar/SSE2");
   std::printf("%8s | %8s %8s %8s %6s %6s | %8s %8s %6s | %8s %8s %6s | %8s %8s %6s | %8s %8s %6s\n", "points",
               "sor", "sor_kd", "pcl_sor", "kd/us", "pcl/us", "proposed", "prop_kd", "kd/us", "previous", "prev_kd",
               "kd/us", "sor+prop", "chain_kd", "kd/us", "cluster", "clus_kd", "kd/us");
   double per_point_2k = 0, per_point_100k = 0;
-  std::vector<std::string> brute_lines;
+  std::vector<std::string> brute_lines, scalar_lines;
   for (std::size_t n : sizes) {
     std::vector<double> cloud = bench::runner_cloud(n, 42);
     for (double& v : cloud) v = static_cast<double>(static_cast<float>(v));  // what PCL sees
@@ -166,7 +169,16 @@ int main(int argc, char** argv) {
         [&] { chain(true); },
         [&] { chain(false); },
         [&] { euclidean_clusters(view, 0.25, 3); },
-        [&] { euclidean_clusters_kdtree(view, 0.25, 3); }});
+        [&] { euclidean_clusters_kdtree(view, 0.25, 3); },
+        [&] {  // the chain again with the scalar kernels, for their ratio in the same run
+          const Kernels cap = limit_kernels(Kernels::Scalar);
+          sor_then_correct(view, 10, 2.0, SorDefinition::Pcl, {r, yt, zt}, 1);
+          limit_kernels(cap);
+        }});
+    if (kernels != Kernels::Scalar)
+      scalar_lines.push_back("  " + std::to_string(n) + " points: sor+prop " + std::to_string(t[7]) +
+                             " ms, with the scalar kernels " + std::to_string(t[11]) + " ms, scalar/us " +
+                             std::to_string(t[11] / t[7]));
     if (n <= 2000) {
       // Brute force on its own (it is far slower), interleaved with ours.
       const SorResult ours = statistical_outlier_removal(view, 10, 2.0, SorDefinition::Pcl, 1);
@@ -188,6 +200,8 @@ int main(int argc, char** argv) {
   std::printf("times in ms; kd/us = the kd-tree path's time / ours (the grid), pcl/us = "
               "pcl::StatisticalOutlierRemoval's / ours; chain = SOR (k 10, ratio 2) + proposed on the inliers; "
               "cluster = Euclidean clusters at 0.25 m\n");
+  if (!scalar_lines.empty()) std::printf("SOR + proposed, these kernels against the scalar ones:\n");
+  for (const std::string& line : scalar_lines) std::printf("%s\n", line.c_str());
   if (!brute_lines.empty()) std::printf("SOR (k 10, ratio 2) against brute force:\n");
   for (const std::string& line : brute_lines) std::printf("%s\n", line.c_str());
   if (per_point_2k > 0 && per_point_100k > 0)

@@ -272,10 +272,13 @@ __attribute__((target("avx2"))) inline std::size_t compress_store4(__m256d d, un
   return kCompress4.count[in];
 }
 
-// As distances_within_avx512, four at a time; d2 and near need 4 entries of slack.
+// As distances_within_avx512, four at a time; d2 and near need 4 entries of slack. The last four
+// lanes of a run read on past it (masked off after) unless that would pass the n points, and d2
+// is written only where `all` asks for it.
 __attribute__((target("avx2"))) std::size_t distances_within_avx2(
-    const double* X, const double* Y, const double* Z, const std::pair<std::uint32_t, std::uint32_t>* runs,
-    std::size_t run_count, const double q[3], double limit, double* d2, double* near, std::size_t& m) {
+    const double* X, const double* Y, const double* Z, std::size_t n,
+    const std::pair<std::uint32_t, std::uint32_t>* runs, std::size_t run_count, const double q[3], double limit,
+    bool all, double* d2, double* near, std::size_t& m) {
   const __m256d qx = _mm256_set1_pd(q[0]), qy = _mm256_set1_pd(q[1]), qz = _mm256_set1_pd(q[2]);
   const __m256d lim = _mm256_set1_pd(limit);
   std::size_t total = 0, kept = 0;
@@ -283,26 +286,24 @@ __attribute__((target("avx2"))) std::size_t distances_within_avx2(
     const std::uint32_t b = runs[r].first, len = runs[r].second - runs[r].first;
     const double *xs = X + b, *ys = Y + b, *zs = Z + b;
     double* o = d2 + total;
-    std::uint32_t j = 0;
-    for (; j + 4 <= len; j += 4) {
-      const __m256d dx = _mm256_sub_pd(_mm256_loadu_pd(xs + j), qx);
-      const __m256d dy = _mm256_sub_pd(_mm256_loadu_pd(ys + j), qy);
-      const __m256d dz = _mm256_sub_pd(_mm256_loadu_pd(zs + j), qz);
-      const __m256d d = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)), _mm256_mul_pd(dz, dz));
-      _mm256_storeu_pd(o + j, d);
-      const unsigned in = static_cast<unsigned>(_mm256_movemask_pd(_mm256_cmp_pd(d, lim, _CMP_LE_OQ)));
-      kept += compress_store4(d, in, near + kept);
-    }
-    if (j < len) {
+    for (std::uint32_t j = 0; j < len; j += 4) {
       const std::uint32_t rest = len - j;
-      const __m256i lanes = first_lanes(rest);
-      const __m256d dx = _mm256_sub_pd(_mm256_maskload_pd(xs + j, lanes), qx);
-      const __m256d dy = _mm256_sub_pd(_mm256_maskload_pd(ys + j, lanes), qy);
-      const __m256d dz = _mm256_sub_pd(_mm256_maskload_pd(zs + j, lanes), qz);
+      __m256d x, y, z;
+      if (rest >= 4 || b + j + 4 <= n) {
+        x = _mm256_loadu_pd(xs + j);
+        y = _mm256_loadu_pd(ys + j);
+        z = _mm256_loadu_pd(zs + j);
+      } else {
+        const __m256i lanes = first_lanes(rest);
+        x = _mm256_maskload_pd(xs + j, lanes);
+        y = _mm256_maskload_pd(ys + j, lanes);
+        z = _mm256_maskload_pd(zs + j, lanes);
+      }
+      const __m256d dx = _mm256_sub_pd(x, qx), dy = _mm256_sub_pd(y, qy), dz = _mm256_sub_pd(z, qz);
       const __m256d d = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)), _mm256_mul_pd(dz, dz));
-      _mm256_storeu_pd(o + j, d);  // the lanes past the run are overwritten or unused
-      const unsigned in =
-          static_cast<unsigned>(_mm256_movemask_pd(_mm256_cmp_pd(d, lim, _CMP_LE_OQ))) & ((1u << rest) - 1u);
+      if (all) _mm256_storeu_pd(o + j, d);  // the lanes past the run are overwritten or unused
+      unsigned in = static_cast<unsigned>(_mm256_movemask_pd(_mm256_cmp_pd(d, lim, _CMP_LE_OQ)));
+      if (rest < 4) in &= (1u << rest) - 1u;
       kept += compress_store4(d, in, near + kept);
     }
     total += len;
@@ -381,9 +382,9 @@ std::size_t distances_within_avx512(const double*, const double*, const double*,
 }
 void sort16_avx2(const double*, std::size_t, double*) {}
 std::size_t compress_avx2(const double*, std::size_t, double, double*) { return 0; }
-std::size_t distances_within_avx2(const double*, const double*, const double*,
+std::size_t distances_within_avx2(const double*, const double*, const double*, std::size_t,
                                   const std::pair<std::uint32_t, std::uint32_t>*, std::size_t, const double*,
-                                  double, double*, double*, std::size_t& m) {
+                                  double, bool, double*, double*, std::size_t& m) {
   m = 0;
   return 0;
 }
@@ -531,13 +532,15 @@ bool grid_mean_knn_distances(CloudView cloud, std::size_t neighbours, bool skip_
       return kept;
     };
     // The distances from q to the candidates of the runs whose rows can hold a point within
-    // `bound`, into d2 (m of them), and those <= bound into near; returns how many those are. A
+    // `bound`, into d2 (m of them; all of them only where `all` asks), and those <= bound into
+    // near; returns how many those are. A
     // row past a face of the point's own cell is left out where the gap to that face (on the safe
     // side of every rounding, as the clearance) squared is beyond the bound: none of its points
     // could pass.
     std::pair<std::uint32_t, std::uint32_t> use[9];
     auto within = [&](const std::pair<std::uint32_t, std::uint32_t>* runs, const std::uint8_t* beyond,
-                      std::size_t run_count, const double* q, const double* face2, double bound, std::size_t& m) {
+                      std::size_t run_count, const double* q, const double* face2, double bound, bool all,
+                      std::size_t& m) {
       const unsigned out = (face2[0] > bound ? 1u : 0u) | (face2[1] > bound ? 2u : 0u) |
                            (face2[2] > bound ? 4u : 0u) | (face2[3] > bound ? 8u : 0u);
       std::size_t u = 0;
@@ -546,7 +549,7 @@ bool grid_mean_knn_distances(CloudView cloud, std::size_t neighbours, bool skip_
         u += (beyond[r] & out) == 0 ? 1 : 0;
       }
       if (wide_simd) return distances_within_avx512(X, Y, Z, use, u, q, bound, d2.data(), near.data(), m);
-      if (avx2) return distances_within_avx2(X, Y, Z, use, u, q, bound, d2.data(), near.data(), m);
+      if (avx2) return distances_within_avx2(X, Y, Z, n, use, u, q, bound, all, d2.data(), near.data(), m);
       m = distances(q, use, u);
       return compress(d2.data(), m, bound, near.data());
     };
@@ -575,7 +578,10 @@ bool grid_mean_knn_distances(CloudView cloud, std::size_t neighbours, bool skip_
         const double certain = clear * clear;
         const double first = std::min(certain, guess);
         std::size_t m = 0;
-        std::size_t kept = within(runs, beyond, run_count, q, face2, first, m);
+        // (Where the cells around reach past the grid on every side, every point of them is a
+        // candidate: all distances kept, no row left out.)
+        const bool everything = clear == inf;
+        std::size_t kept = within(runs, beyond, run_count, q, face2, everything ? inf : first, everything, m);
         const double* sorted = best.data();
         if (clear == inf) {
           found = select(d2.data(), m);
@@ -587,7 +593,7 @@ bool grid_mean_knn_distances(CloudView cloud, std::size_t neighbours, bool skip_
           if (kept < neighbours && first != certain) {
             low = first;
             low_count = kept;
-            kept = within(runs, beyond, run_count, q, face2, certain, m);
+            kept = within(runs, beyond, run_count, q, face2, certain, false, m);
             bound = certain;
           }
           if (kept >= neighbours) {

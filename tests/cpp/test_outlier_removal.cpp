@@ -206,8 +206,10 @@ TEST_CASE("SOR gives the scalar kernels' results bit for bit with every kernel s
 }
 
 TEST_CASE("SOR's k nearest are brute force's with every kernel set", "[sor][grid][simd]") {
+  // The small clouds lie in 3x3x3 cells or little more: every point's candidates are the cloud.
   const Cloud clouds[] = {lattice_sheet(1500, 35), with_duplicates(lattice_sheet(400, 36), 2),
-                          clusters_with_outliers(1200, 37)};
+                          clusters_with_outliers(1200, 37), gaussian(60, 38), lattice_sheet(150, 39),
+                          clusters_with_outliers(250, 40)};
   for (const Cloud& c : clouds) {
     const std::size_t n = c.size() / 3;
     std::vector<std::vector<double>> sorted(n);
@@ -226,5 +228,34 @@ TEST_CASE("SOR's k nearest are brute force's with every kernel set", "[sor][grid
         CHECK(wrong == 0);
       }
     }
+  }
+}
+
+TEST_CASE("SOR of small clouds (the cells around a point hold all of it) equals the kd-tree's", "[sor][grid][simd]") {
+  // Clouds of a few cells a side, where a point's candidates are the whole cloud and no row of
+  // cells may be left out; sheets, blobs and two clumps.
+  for (Kernels set : kernel_sets()) {
+    KernelCap cap(set);
+    std::size_t wrong = 0;
+    for (unsigned seed = 0; seed < 300; ++seed) {
+      std::mt19937 rng(seed);
+      std::normal_distribution<double> g(0.0, 1.0);
+      const std::size_t n = 12 + seed % 290;
+      Cloud c(3 * n);
+      for (std::size_t i = 0; i < n; ++i) {
+        c[3 * i] = g(rng);
+        c[3 * i + 1] = seed % 3 == 0 ? 0.3 * g(rng) : g(rng);
+        c[3 * i + 2] = seed % 3 == 1 ? 0.01 * g(rng) : seed % 3 == 2 ? (i % 2 ? 2.0 : 0.0) + 0.2 * g(rng) : g(rng);
+      }
+      const NeighborIndex index(view(c));
+      for (int k : {7, 10, 15}) {
+        if (static_cast<std::size_t>(k) + 1 > n) continue;
+        const SorResult got = statistical_outlier_removal(view(c), k, 2.0, SorDefinition::Pcl);
+        const SorResult want = statistical_outlier_removal(index, k, 2.0, SorDefinition::Pcl);
+        wrong += same_bits(got.mean_distance, want.mean_distance) ? 0 : 1;
+      }
+    }
+    INFO("set " << static_cast<int>(set));
+    CHECK(wrong == 0);
   }
 }
