@@ -286,10 +286,20 @@ __attribute__((target("avx2"))) std::size_t distances_within_avx2(
     const std::uint32_t b = runs[r].first, len = runs[r].second - runs[r].first;
     const double *xs = X + b, *ys = Y + b, *zs = Z + b;
     double* o = d2 + total;
-    for (std::uint32_t j = 0; j < len; j += 4) {
+    std::uint32_t j = 0;
+    for (; j + 4 <= len; j += 4) {
+      const __m256d dx = _mm256_sub_pd(_mm256_loadu_pd(xs + j), qx);
+      const __m256d dy = _mm256_sub_pd(_mm256_loadu_pd(ys + j), qy);
+      const __m256d dz = _mm256_sub_pd(_mm256_loadu_pd(zs + j), qz);
+      const __m256d d = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)), _mm256_mul_pd(dz, dz));
+      if (all) _mm256_storeu_pd(o + j, d);
+      const unsigned in = static_cast<unsigned>(_mm256_movemask_pd(_mm256_cmp_pd(d, lim, _CMP_LE_OQ)));
+      kept += compress_store4(d, in, near + kept);
+    }
+    if (j < len) {
       const std::uint32_t rest = len - j;
       __m256d x, y, z;
-      if (rest >= 4 || b + j + 4 <= n) {
+      if (b + j + 4 <= n) {
         x = _mm256_loadu_pd(xs + j);
         y = _mm256_loadu_pd(ys + j);
         z = _mm256_loadu_pd(zs + j);
@@ -302,8 +312,8 @@ __attribute__((target("avx2"))) std::size_t distances_within_avx2(
       const __m256d dx = _mm256_sub_pd(x, qx), dy = _mm256_sub_pd(y, qy), dz = _mm256_sub_pd(z, qz);
       const __m256d d = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)), _mm256_mul_pd(dz, dz));
       if (all) _mm256_storeu_pd(o + j, d);  // the lanes past the run are overwritten or unused
-      unsigned in = static_cast<unsigned>(_mm256_movemask_pd(_mm256_cmp_pd(d, lim, _CMP_LE_OQ)));
-      if (rest < 4) in &= (1u << rest) - 1u;
+      const unsigned in =
+          static_cast<unsigned>(_mm256_movemask_pd(_mm256_cmp_pd(d, lim, _CMP_LE_OQ))) & ((1u << rest) - 1u);
       kept += compress_store4(d, in, near + kept);
     }
     total += len;
