@@ -299,12 +299,11 @@ void region_box(const CorrectionRegion& region, double half[3]) {
 
 }  // namespace
 
-void constrained_centroid(CloudView cloud, const CorrectionRegion& region, double* out,
-                          std::uint32_t* neighbour_counts, int threads) {
-  validate_region(region);
-  check_threads(threads);
-  if (cloud.size == 0) return;
-  check_coordinates(cloud.data, cloud.size, "points");
+namespace {
+
+// constrained_centroid once the region, threads and coordinates are checked.
+void checked_centroid(CloudView cloud, const CorrectionRegion& region, double* out, std::uint32_t* neighbour_counts,
+                      int threads) {
   double half[3];
   region_box(region, half);
   // A uniform grid of the box's cells where the box is finite and not empty and the grid is not
@@ -319,6 +318,17 @@ void constrained_centroid(CloudView cloud, const CorrectionRegion& region, doubl
     }
   }
   constrained_centroid_kdtree(cloud, region, out, neighbour_counts, threads);
+}
+
+}  // namespace
+
+void constrained_centroid(CloudView cloud, const CorrectionRegion& region, double* out,
+                          std::uint32_t* neighbour_counts, int threads) {
+  validate_region(region);
+  check_threads(threads);
+  if (cloud.size == 0) return;
+  check_coordinates(cloud.data, cloud.size, "points");
+  checked_centroid(cloud, region, out, neighbour_counts, threads);
 }
 
 void constrained_centroid_kdtree(CloudView cloud, const CorrectionRegion& region, double* out,
@@ -384,7 +394,8 @@ SorCorrection sor_then_correct(CloudView cloud, int k, double std_ratio, SorDefi
   const std::size_t n = kept.size() / 3;
   result.corrected.resize(kept.size());
   result.counts.resize(n);
-  constrained_centroid(CloudView{kept.data(), n}, region, result.corrected.data(), result.counts.data(), threads);
+  // (The inliers' coordinates were checked by the SOR, the threads too.)
+  if (n > 0) checked_centroid(CloudView{kept.data(), n}, region, result.corrected.data(), result.counts.data(), threads);
   return result;
 }
 
