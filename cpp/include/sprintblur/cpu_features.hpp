@@ -2,10 +2,12 @@
 // What the CPU running the core can do, asked once: kernels compiled for AVX2 or AVX-512F (with
 // the compiler's target attribute) run only where it says so, so the library itself still runs on
 // any x86-64 or other CPU. SPRINTBLUR_X86_KERNELS is 1 where such kernels can be compiled
-// (SPRINTBLUR_AVX512_KERNELS is the same switch, by its older name).
+// (SPRINTBLUR_AVX512_KERNELS is the same switch, by its older name); defining
+// SPRINTBLUR_NO_VECTOR_KERNELS builds the scalar code alone, as on other CPUs.
 #include <atomic>
 
-#if (defined(__x86_64__) || defined(__i386__)) && (defined(__GNUC__) || defined(__clang__))
+#if (defined(__x86_64__) || defined(__i386__)) && (defined(__GNUC__) || defined(__clang__)) && \
+    !defined(SPRINTBLUR_NO_VECTOR_KERNELS)
 #define SPRINTBLUR_X86_KERNELS 1
 #include <immintrin.h>
 #else
