@@ -218,6 +218,16 @@ def test_the_real_worker_reads_what_this_process_reads(good_laz, after_panic):
     assert len(las._Worker._idle) == 1
 
 
+@pytest.mark.parametrize("panicked", [False, True])
+def test_a_bytes_path_is_read_as_the_path(good_laz, after_panic, panicked):
+    las._PANICKED = panicked
+    ref = las.read_las(good_laz)
+    got = las.read_las(os.fsencode(good_laz))
+    chunks = list(las.iter_las(os.fsencode(good_laz), chunk_points=10))
+    np.testing.assert_array_equal(got.points, ref.points)
+    np.testing.assert_array_equal(np.concatenate([c.points for c in chunks]), ref.points)
+
+
 def test_nothing_is_pickled():
     import inspect
 

@@ -275,7 +275,7 @@ def read_las(path, *, max_points=None, limits=None) -> PointRecording:
     """Read a LAS/LAZ file (all points, or the first ``max_points``); limits: the reading budget
     (``sprintblur.io.limits``), checked against the header's point count before reading."""
     laspy = _laspy()
-    path = os.fspath(path)
+    path = os.fsdecode(path)   # a bytes path is a path (laspy would take bytes as the file's contents)
     limits = resolve(limits)
     max_points = options.count("max_points", max_points)
     check_header(path)
@@ -303,7 +303,7 @@ def iter_las(path, *, chunk_points: int = 1_000_000, limits=None):
     """Yield the file ``chunk_points`` points at a time (laspy's chunk iterator); the budget applies
     to a chunk."""
     laspy = _laspy()
-    path = os.fspath(path)
+    path = os.fsdecode(path)   # a bytes path is a path (laspy would take bytes as the file's contents)
     limits = resolve(limits)
     chunk_points = options.count("chunk_points", chunk_points, allow_none=False, minimum=1)
     check_header(path)
