@@ -591,3 +591,36 @@ def test_reader_other_data_types_and_timestamps(tmp_path):
     for reader in (strict_read_lvx, read_lvx):
         with pytest.raises(ValueError, match="timestamp type"):
             reader(bad)
+
+
+def _rss_file_kb() -> int:
+    with open("/proc/self/status") as f:
+        return next(int(line.split()[1]) for line in f if line.startswith("RssFile:"))
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/self/status"), reason="reads /proc (Linux)")
+def test_reading_a_long_file_in_chunks_does_not_hold_the_file_in_memory(tmp_path):
+    """The memory map's pages are let go as the chunks are decoded: a long file read piece by
+    piece costs a chunk, not the file (its touched pages would count as this process's)."""
+    from sprintblur.io import lvx as project_lvx
+    from sprintblur.io.read import iter_chunks, read
+
+    rng = np.random.default_rng(5)
+    p = 2_500 * 20                       # 20 s of Tele-15 packages, about 70 MB
+    ts = 1_000_000_000 + np.arange(p, dtype=np.int64) * 400_000
+    pts = rng.integers(-100_000, 100_000, (p * 96, 3)).astype(np.int32)
+    path = tmp_path / "long.lvx"
+    project_lvx.write_lvx(path, pts, np.zeros(p * 96, np.uint8), np.zeros(p * 96, np.uint8), ts)
+    del pts
+    size_kb = os.path.getsize(path) // 1024
+    base = _rss_file_kb()
+    peak, n, first = 0, 0, None
+    for chunk in iter_chunks(path, chunk_points=500_000):
+        peak = max(peak, _rss_file_kb() - base)
+        n += len(chunk)
+        first = chunk if first is None else first
+    assert n == p * 96
+    assert peak < size_kb / 4, (peak, size_kb)
+    # What was let go reads again the same.
+    whole = read(path)
+    np.testing.assert_array_equal(whole.points[:len(first)], first.points)

@@ -228,9 +228,12 @@ def iter_lvx2(path, *, chunk_frames: int = 20, point_interval_ns=None, allow_tru
     limits = resolve(limits)
     with _File(path) as f:
         ix = _index(f, allow_truncated)
+        f.release()   # see iter_lvx: the pages read so far go, the file's memory stays bounded
         ns = ix["hdr"]["timestamp"].astype(np.int64)
         origin = int(ns.min()) if len(ns) else 0
         first = ix["first"]
         for a in range(0, len(first) - 1, chunk_frames):
             b = min(a + chunk_frames, len(first) - 1)
-            yield _decode(f, ix, np.arange(first[a], first[b]), origin, point_interval_ns, limits)
+            chunk = _decode(f, ix, np.arange(first[a], first[b]), origin, point_interval_ns, limits)
+            f.release()
+            yield chunk

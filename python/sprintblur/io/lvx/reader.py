@@ -81,6 +81,19 @@ class _File:
             raise ValueError(f"{self.path}: read past the end of the file")
         return np.lib.stride_tricks.sliding_window_view(self.buf, width)[offsets]
 
+    def release(self, upto=None) -> None:
+        """Let the pages of the map before byte ``upto`` (default: all) go: a map's touched pages
+        count as this process's memory, so reading a long file piece by piece would otherwise
+        hold the whole file. The file is unchanged and later reads page it in again."""
+        advise = getattr(self.mm, "madvise", None)
+        dontneed = getattr(mmap, "MADV_DONTNEED", None)
+        if not self.size or advise is None or dontneed is None:
+            return
+        end = self.size if upto is None else min(int(upto), self.size)
+        end -= end % mmap.PAGESIZE if end < self.size else 0
+        if end > 0:
+            advise(dontneed, 0, end)
+
     def close(self):
         self.buf = None
         if self.size:
@@ -396,8 +409,11 @@ def iter_lvx(path, *, chunk_frames: int = 20, point_interval_ns=None, imu=True, 
     limits = resolve(limits)
     with _File(path) as f:
         index = _index(f, allow_truncated)
+        f.release()   # the index touched every package header: every page
         origin = _origin(index)
         first = index.frame_first_package
         for a in range(0, len(first) - 1, chunk_frames):
             b = min(a + chunk_frames, len(first) - 1)
-            yield _decode(f, index, np.arange(first[a], first[b]), origin, point_interval_ns, imu, limits)
+            chunk = _decode(f, index, np.arange(first[a], first[b]), origin, point_interval_ns, imu, limits)
+            f.release(index.package_offset[first[b]] if first[b] < len(index.package_offset) else None)
+            yield chunk
