@@ -154,11 +154,22 @@ UniformGrid knn_grid(CloudView cloud, double target) {
     if (done && stride == 1) return grid;
     if (done) break;
   }
-  for (int round = 0;; ++round) {  // (the whole cloud's extent may need coarser cells)
+  // The whole cloud's extent may need coarser cells. A large cloud's sample (one point in
+  // hundreds) can be far off, so there the estimate is checked on the whole cloud (at 100k points
+  // it made the cells several times too small); a small one's check would cost more than it saves.
+  for (int round = 0, checks = n >= 32768 ? 0 : 2;; ++round) {
     const double reach[3] = {edge, edge, edge};
     UniformGrid grid(cloud, reach);
-    if (grid.usable() || round >= 8) return grid;
-    edge *= 4.0;
+    if (!grid.usable()) {
+      if (round >= 8) return grid;
+      edge *= 4.0;
+      continue;
+    }
+    if (!grid.dense() || checks >= 2) return grid;
+    const double ratio = target / cell_runs(grid).mean_candidates;
+    if (ratio > 0.7 && ratio < 1.4) return grid;
+    edge *= std::min(4.0, std::max(0.25, std::sqrt(ratio)));
+    ++checks;
   }
 }
 
