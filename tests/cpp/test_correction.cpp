@@ -11,11 +11,13 @@
 #include <vector>
 
 #include "clouds.hpp"
+#include "kernel_sets.hpp"
 #include "sprintblur/correction.hpp"
 #include "sprintblur/cpu_features.hpp"
 
 using namespace sprintblur;
 using namespace testing_clouds;
+using namespace testing_kernels;
 
 namespace {
 CloudView view(const Cloud& c) { return CloudView{c.data(), c.size() / 3}; }
@@ -92,23 +94,6 @@ TEST_CASE("threaded and single-threaded corrections agree", "[parallel][correcti
 }
 
 namespace {
-std::vector<Kernels> kernel_sets() {
-  std::vector<Kernels> sets{Kernels::Scalar};
-  if (cpu_kernels() >= Kernels::Avx2) sets.push_back(Kernels::Avx2);
-  if (cpu_kernels() >= Kernels::Avx512) sets.push_back(Kernels::Avx512);
-  return sets;
-}
-
-struct KernelCap {
-  Kernels previous;
-  explicit KernelCap(Kernels cap) : previous(limit_kernels(cap)) {}
-  ~KernelCap() { limit_kernels(previous); }
-};
-
-bool same_bits(const std::vector<double>& a, const std::vector<double>& b) {
-  return a.size() == b.size() && std::memcmp(a.data(), b.data(), sizeof(double) * a.size()) == 0;
-}
-
 // A lattice whose zeros are signed both ways, and a pair in neighbouring cells that fails its tests.
 Cloud signed_zero_lattice() {
   Cloud c = grid(7, 5, 9, 0.04);

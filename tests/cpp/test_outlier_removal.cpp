@@ -11,12 +11,14 @@
 #include <vector>
 
 #include "clouds.hpp"
+#include "kernel_sets.hpp"
 #include "sprintblur/cpu_features.hpp"
 #include "sprintblur/neighbor_index.hpp"
 #include "sprintblur/outlier_removal.hpp"
 
 using namespace sprintblur;
 using namespace testing_clouds;
+using namespace testing_kernels;
 
 namespace {
 CloudView view(const Cloud& c) { return CloudView{c.data(), c.size() / 3}; }
@@ -139,25 +141,6 @@ TEST_CASE("the cloud SOR's k nearest are brute force's, ties included, bit for b
 }
 
 namespace {
-// Every kernel set this CPU runs, the scalar one first.
-std::vector<Kernels> kernel_sets() {
-  std::vector<Kernels> sets{Kernels::Scalar};
-  if (cpu_kernels() >= Kernels::Avx2) sets.push_back(Kernels::Avx2);
-  if (cpu_kernels() >= Kernels::Avx512) sets.push_back(Kernels::Avx512);
-  return sets;
-}
-
-// Caps the kernels for a scope.
-struct KernelCap {
-  Kernels previous;
-  explicit KernelCap(Kernels cap) : previous(limit_kernels(cap)) {}
-  ~KernelCap() { limit_kernels(previous); }
-};
-
-bool same_bits(const std::vector<double>& a, const std::vector<double>& b) {
-  return a.size() == b.size() && std::memcmp(a.data(), b.data(), sizeof(double) * a.size()) == 0;
-}
-
 // A wavy sheet (what a LiDAR frame is), on a 5 mm lattice: ties and duplicates everywhere.
 Cloud lattice_sheet(std::size_t n, unsigned seed) {
   std::mt19937 rng(seed);
