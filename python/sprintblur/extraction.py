@@ -19,7 +19,7 @@ import numpy as np
 
 from . import _core
 from ._validation import as_points, as_times
-from .frames import Frame, TimeSummary, split_checked
+from .frames import Frame, TimeSummary, frame_numbers, split_checked
 
 
 @dataclass(frozen=True)
@@ -59,7 +59,7 @@ class ExtractionResult:
     # and ``mask``/``background`` are None: nothing the size of the stream is kept.
     frames: list
     n_points: Optional[int] = None    # points in the stream (pieces)
-    times: Optional[dict] = None      # the stream's time summary (pieces; see StreamTimes)
+    times: Optional[TimeSummary] = None   # what the stream's times say (pieces)
 
     @property
     def points_seen(self) -> int:
@@ -210,9 +210,7 @@ def extract_runner_pieces(pieces, config: Optional[ExtractionConfig] = None, fra
     frames, frame_indices, centroids = [], [], []
 
     def close(k, parts):
-        pts = np.concatenate([p[0] for p in parts]) if len(parts) > 1 else parts[0][0]
-        ts = np.concatenate([p[1] for p in parts]) if len(parts) > 1 else parts[0][1]
-        idx = np.concatenate([p[2] for p in parts]) if len(parts) > 1 else parts[0][2]
+        pts, ts, idx = (np.concatenate(column) if len(parts) > 1 else column[0] for column in zip(*parts))
         e0, e1 = start + frame_duration * k, start + frame_duration * (k + 1)
         chosen, centroid = follower.frame(pts, 0.5 * (float(e0) + float(e1)))
         in_order = np.sort(chosen)
@@ -235,10 +233,7 @@ def extract_runner_pieces(pieces, config: Optional[ExtractionConfig] = None, fra
         candidate = ~static
         if box is not None:
             candidate &= ((data >= box[:, 0]) & (data <= box[:, 1])).all(axis=1)
-        # Frame numbers placed by the edges start + k * d, as split_checked places them.
-        k = np.floor((t - start) / frame_duration).astype(np.int64)
-        k -= (t < start + frame_duration * k)
-        k += (t >= start + frame_duration * (k + 1))
+        k = frame_numbers(t, start, frame_duration)   # as split_checked places them
         inside = np.flatnonzero((t >= start) & (k < limit))
         if inside.size:
             kin = k[inside]

@@ -101,14 +101,20 @@ def split_checked(src: np.ndarray, t: np.ndarray, frame_duration: float = 0.05, 
     return frames
 
 
+def frame_numbers(t: np.ndarray, start: float, frame_duration: float) -> np.ndarray:
+    """The frame each time falls in (int64), frames starting at ``start``."""
+    k = np.floor((t - start) / frame_duration).astype(np.int64)
+    # floor() and the edges computed as start + k * d can disagree by one ulp at a boundary:
+    # place each point by the same edges the kept-empty path uses.
+    k -= (t < start + frame_duration * k)
+    k += (t >= start + frame_duration * (k + 1))
+    return k
+
+
 def _occupied_frames(src, t, start, frame_duration, n_frames) -> list[Frame]:
     """The frames that hold points, without visiting the empty ones between them."""
     lo_all = int(np.searchsorted(t, start, side="left"))
-    k = np.floor((t[lo_all:] - start) / frame_duration).astype(np.int64)
-    # floor() and the edges computed as start + k * d can disagree by one ulp at a boundary:
-    # place each point by the same edges the kept-empty path uses.
-    k -= (t[lo_all:] < start + frame_duration * k)
-    k += (t[lo_all:] >= start + frame_duration * (k + 1))
+    k = frame_numbers(t[lo_all:], start, frame_duration)
     k = k[k < n_frames]
     ids, first = np.unique(k, return_index=True)
     bounds = np.append(first, k.size) + lo_all
