@@ -3,7 +3,11 @@
 FAMILY is one of targets.FAMILIES; the libFuzzer options are passed on (corpus folders,
 -runs=, -max_total_time=, -rss_limit_mb=, -artifact_prefix=, ...). ``-seeds=DIR`` (ours)
 names the seed folder made by make_seeds.py (for rosbag2: where its metadata.yaml is).
-With ``-replay FILE...`` the files are run once each without atheris (to check a finding).
+With ``-replay FILE...`` the files are run once each without atheris (to check a finding), in
+this process; with ``-replay-each FILE|DIR...`` each file runs in a child process of its own, so
+that an input that kills the process (a stack overflow, an abort) is named instead of ending the
+replay: the way to find which input of a campaign's corpus crashed it. Exit status 1 when any input
+failed.
 """
 from __future__ import annotations
 
@@ -25,7 +29,9 @@ def _instrument_readers(atheris):
     seen = set()
     for info in pkgutil.iter_modules(pkg.__path__):
         mod = importlib.import_module(f"sprintblur.io.{info.name}")
-        if info.name in ("writers", "atomic"):
+        # Not readers; and the LAZ worker's pipe reads return as the kernel hands bytes over, so its
+        # loop counts (coverage) would differ from run to run and the short pass would not repeat.
+        if info.name in ("writers", "atomic", "laz_worker"):
             continue
         for obj in list(vars(mod).values()):
             funcs = [obj] if inspect.isfunction(obj) else (
@@ -34,6 +40,29 @@ def _instrument_readers(atheris):
                 if f.__module__ == mod.__name__ and id(f) not in seen:
                     seen.add(id(f))
                     atheris.instrument_func(f)
+
+
+def _replay_each(family, seeds, paths):
+    import signal
+    import subprocess
+
+    files = []
+    for p in paths:
+        files += sorted(os.path.join(p, f) for f in os.listdir(p)) if os.path.isdir(p) else [p]
+    failed = 0
+    for f in files:
+        cmd = [sys.executable, os.path.abspath(__file__), family, "-replay", f]
+        if seeds is not None:
+            cmd.insert(3, f"-seeds={seeds}")
+        r = subprocess.run(cmd, capture_output=True, text=True)
+        if r.returncode == 0:
+            continue
+        failed += 1
+        how = (f"killed by {signal.Signals(-r.returncode).name}" if r.returncode < 0
+               else f"exit status {r.returncode}: {r.stderr.strip().splitlines()[-1] if r.stderr.strip() else ''}")
+        print(f"{f}: {how}")
+    print(f"{len(files)} inputs replayed one a process, {failed} failed")
+    return 1 if failed else 0
 
 
 def main(argv):
@@ -48,6 +77,8 @@ def main(argv):
             raise SystemExit("rosbag2: pass -seeds=DIR (make_seeds.py writes DIR/rosbag2-metadata.yaml)")
         with open(os.path.join(seeds, "rosbag2-metadata.yaml"), "rb") as f:
             meta = f.read()
+    if rest and rest[0] == "-replay-each":
+        return _replay_each(family, seeds, rest[1:])
     if rest and rest[0] == "-replay":
         from targets import Target
         t = Target(family, ros2_metadata=meta)
@@ -76,4 +107,4 @@ def main(argv):
 
 
 if __name__ == "__main__":
-    main(sys.argv)
+    sys.exit(main(sys.argv))

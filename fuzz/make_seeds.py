@@ -14,6 +14,10 @@ sys.path.insert(0, os.path.join(ROOT, "tests", "python"))
 
 
 def _put(out, family, name, data: bytes):
+    if data[:4] == b"LASF" and len(data) >= 94:
+        # The writers stamp today's date into a LAS header: a fixed one keeps the seeds, and the
+        # short fuzz pass grown from them, the same on any day.
+        data = data[:90] + (1).to_bytes(2, "little") + (2020).to_bytes(2, "little") + data[94:]
     d = os.path.join(out, family)
     os.makedirs(d, exist_ok=True)
     with open(os.path.join(d, name), "wb") as f:

@@ -38,7 +38,14 @@ class Target:
             raise SystemExit(f"unknown fuzz target {family!r} (known: {', '.join(FAMILIES)})")
         self.family = family
         self.name, self.format, self.streams = FAMILIES[family]
-        self.dir = tempfile.mkdtemp(prefix=f"sprintblur-fuzz-{family}-", dir=SCRATCH)
+        if os.environ.get("SPRINTBLUR_FUZZ_DIR"):
+            # One fixed place (run.sh gives one a family): the same path in every message on every
+            # run, which the short pass needs to be the same pass every time.
+            self.dir = os.path.join(os.environ["SPRINTBLUR_FUZZ_DIR"], f"sprintblur-fuzz-{family}")
+            shutil.rmtree(self.dir, ignore_errors=True)
+            os.makedirs(self.dir)
+        else:
+            self.dir = tempfile.mkdtemp(prefix=f"sprintblur-fuzz-{family}-", dir=SCRATCH)
         self.path = os.path.join(self.dir, self.name)
         os.makedirs(os.path.dirname(self.path), exist_ok=True)
         if family == "rosbag2":

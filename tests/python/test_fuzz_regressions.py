@@ -28,6 +28,12 @@ WHAT = {
                                        "laspy's parallel LAZ backend took 2 GB before failing",
     "laz_layer_sizes.laz": "a layered (LAS 1.4) LAZ chunk announcing 2.8e8 points and 21 GB of layers: "
                            "2.1 GB allocated by the LAZ backend before it failed",
+    "laz_gps_time_stack_overflow.laz": "a LAS 1.4 point-format-7 LAZ file of 1,178 bytes on which the LAZ "
+                                       "backend's GPS-time decoder called itself 130,994 frames deep: a stack "
+                                       "overflow (SIGSEGV) that killed the process, fuzzer and pytest alike",
+    "laz_item_size_chunks_3gb.las": "a 766-byte LAZ file whose POINT10 item announces 63,251 bytes a point: "
+                                    "iter_chunks allocated 3.1 GB (50,000 points x the item size) before its "
+                                    "ValueError",
     "npy_bool_in_shape.npy": "an .npy header whose shape holds False, (False, 4, 5): a zero-size array that "
                              "numpy.zeros refused with TypeError",
 }
@@ -101,21 +107,19 @@ def test_the_parallel_laz_backend_finding_reads_in_little_memory():
     assert int(out.stdout.split()[-1]) < 500_000, out.stdout   # KB
 
 
-# A long fuzzing campaign of the LAZ reader died of a segmentation fault (no Python error, no input
-# to keep) after hundreds of inputs on which the LAZ backend had panicked. Since then no process
-# decodes LAZ after a panic of its own backend: the next files go to a worker process, retired after
-# a panic of its own, and a worker that dies is a ValueError naming the file.
+# No process decodes LAZ but a worker (io/laz_worker.py). A panic of the backend leaves the worker in
+# use (safe Rust unwound out of one decoder; each request opens its own reader); a worker that dies is a
+# ValueError naming the file and the next file gets a fresh one.
 _AFTER_PANICS = r"""
 import os, sys
 import numpy as np
-from sprintblur.io import las
+from sprintblur.io import las, laz_worker
 from sprintblur.io.read import iter_chunks, read
 
-panic, good = sys.argv[1], sys.argv[2]
+panic, good, overflow = sys.argv[1], sys.argv[2], sys.argv[3]
 ref, ref_chunks = read(good), list(iter_chunks(good, chunk_points=7))
-assert not las._PANICKED
-workers = set()
-for i in range(int(sys.argv[3])):
+pid = laz_worker.Worker._idle[0].proc.pid
+for i in range(int(sys.argv[4])):
     for fn in (read, lambda p: list(iter_chunks(p, chunk_points=1000))):
         try:
             fn(panic)
@@ -123,7 +127,7 @@ for i in range(int(sys.argv[3])):
             assert panic in str(e) and "LAZ backend failed" in str(e), e
         else:
             raise AssertionError("the damaged file was read")
-    assert las._PANICKED and not las._Worker._idle    # the worker that panicked is gone
+    assert [w.proc.pid for w in laz_worker.Worker._idle] == [pid]   # the same worker, still in use
     rec = read(good)
     assert np.array_equal(rec.points, ref.points) and np.array_equal(rec.times, ref.times)
     assert rec.metadata["format"] == "laz" and rec.metadata["point_format"] == ref.metadata["point_format"]
@@ -137,13 +141,23 @@ for i in range(int(sys.argv[3])):
             assert good in str(e) and "reading limit" in str(e), e
         else:
             raise AssertionError("the reading limit was not applied")
-        assert len(las._Worker._idle) == 1             # refused without a panic: the worker is kept
+        assert len(laz_worker.Worker._idle) == 1       # refused without a crash: the worker is kept
     it = iter_chunks(good, chunk_points=7)
     next(it)
     it.close()                                         # stopped early: the worker is kept
-    assert len(las._Worker._idle) == 1
-    workers.add(las._Worker._idle[0].proc.pid)
-assert len(workers) == int(sys.argv[3]), workers      # a fresh worker after every panic
+    assert [w.proc.pid for w in laz_worker.Worker._idle] == [pid]
+# The stack overflow kills the worker, not this process; the next file gets a fresh worker.
+for fn in (read, lambda p: list(iter_chunks(p, chunk_points=3))):
+    try:
+        fn(overflow)
+    except ValueError as e:
+        assert overflow in str(e) and "crashed the process decoding it: killed by SIGSEGV" in str(e), e
+    else:
+        raise AssertionError("the overflowing file was read")
+    assert laz_worker.Worker._idle == []
+    assert np.array_equal(read(good).points, ref.points)
+    assert [w.proc.pid for w in laz_worker.Worker._idle] != [pid]
+assert las._PANICS == 0                                # this process decoded no LAZ itself
 print("CLEAN")
 """
 
@@ -159,34 +173,101 @@ def _good_laz(tmp_path):
     return p
 
 
-def test_laz_after_backend_panics_is_decoded_elsewhere_and_the_process_exits_cleanly(tmp_path):
+def test_laz_is_decoded_in_a_worker_that_outlives_panics_and_whose_crash_is_a_value_error(tmp_path):
     import subprocess
     import sys
 
     panic = os.path.join(DATA, "laz_backend_panic.laz")
+    overflow = os.path.join(DATA, "laz_gps_time_stack_overflow.laz")
     env = dict(os.environ, RUST_BACKTRACE="0")
-    out = subprocess.run([sys.executable, "-c", _AFTER_PANICS, panic, _good_laz(tmp_path), "5"],
+    out = subprocess.run([sys.executable, "-c", _AFTER_PANICS, panic, _good_laz(tmp_path), overflow, "5"],
                          capture_output=True, text=True, timeout=600, env=env)
     assert out.returncode == 0 and "CLEAN" in out.stdout, (out.returncode, out.stdout, out.stderr[-2000:])
 
 
 def test_a_laz_worker_that_dies_is_a_value_error_naming_the_file(tmp_path, monkeypatch):
-    from sprintblur.io import las
+    from sprintblur.io import laz_worker
 
     good = _good_laz(tmp_path)
-    monkeypatch.setattr(las, "_PANICKED", True)
-    monkeypatch.setattr(las._Worker, "_idle", [])
+    monkeypatch.setattr(laz_worker.Worker, "_idle", [])
     # A worker that dies of a segmentation fault as soon as it is asked anything.
-    monkeypatch.setattr(las._Worker, "COMMAND", ("-c", "import ctypes, sys; sys.stdin.buffer.read(1); "
+    monkeypatch.setattr(laz_worker.Worker, "COMMAND", ("-c", "import ctypes, sys; sys.stdin.buffer.read(1); "
                                                        "ctypes.string_at(0)"))
     for fn in (read, lambda p: list(iter_chunks(p))):
         with pytest.raises(ValueError, match="crashed the process decoding it: killed by SIGSEGV") as e:
             fn(good)
         assert good in str(e.value)
-    assert las._Worker._idle == []
+    assert laz_worker.Worker._idle == []
     # Plain LAS stays in this process whatever happened to the LAZ backend.
     from sprintblur.io.writers import write_recording
 
     p = str(tmp_path / "plain.las")
     write_recording(p, np.zeros((3, 3)))
     assert len(read(p).points) == 3
+
+
+def _in_a_child(code: str, *args, timeout=300):
+    """Run code in a fresh interpreter (a crash there cannot take pytest down); its stdout and rc."""
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, timeout=timeout,
+                         env=dict(os.environ, RUST_BACKTRACE="0"))
+    return out.returncode, out.stdout, out.stderr
+
+
+_EVERY_WAY_IN = r"""
+import sys
+from sprintblur.io.read import iter_chunks, read
+path, want = sys.argv[1], sys.argv[2]
+ways = [("read", lambda: read(path))] + [
+    (f"iter_chunks({n})", lambda n=n: list(iter_chunks(path, format="las", chunk_points=n)))
+    for n in (1, 1000, 50_000, 1_000_000)]
+for name, fn in ways:
+    try:
+        fn()
+    except ValueError as e:
+        assert path in str(e) and want in str(e), (name, str(e))
+    else:
+        raise AssertionError(name + " read the file")
+print([l for l in open("/proc/self/status") if l.startswith("VmHWM")][0].split()[1])
+"""
+
+
+@pytest.mark.parametrize("name, want", [
+    ("laz_gps_time_stack_overflow.laz", "crashed the process decoding it: killed by SIGSEGV"),
+    ("laz_item_size_chunks_3gb.las", "LAZ item 0 (type 6) announces 63251 bytes a point; that item has 20"),
+])
+def test_a_hostile_laz_is_a_value_error_every_way_in_within_little_memory(name, want):
+    path = os.path.join(DATA, name)
+    rc, out, err = _in_a_child(_EVERY_WAY_IN, path, want)
+    assert rc == 0, (rc, out, err[-2000:])
+    assert int(out.split()[-1]) < 200_000, out      # KB of peak resident memory
+
+
+@pytest.mark.parametrize("name", ["laz_gps_time_stack_overflow.laz", "laz_item_size_chunks_3gb.las"])
+@pytest.mark.parametrize("command", ["info", "correct", "analyze"])
+def test_a_hostile_laz_through_the_commands_exits_2_naming_the_file(name, command, tmp_path):
+    import subprocess
+    import sys
+
+    path = os.path.join(DATA, name)
+    args = [path] if command == "info" else [path, "-o", str(tmp_path / "out")]
+    out = subprocess.run([sys.executable, "-m", "sprintblur", command, *args], capture_output=True, text=True,
+                         timeout=300, env=dict(os.environ, RUST_BACKTRACE="0"))
+    assert out.returncode == 2, (out.returncode, out.stderr[-2000:])
+    assert path in out.stderr and "Traceback" not in out.stderr
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
+
+
+def test_the_fuzz_replay_runs_each_input_in_a_process_of_its_own():
+    """fuzz.py -replay-each: every regression input through the las target, one process each."""
+    import subprocess
+    import sys
+
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    laz = [os.path.join(DATA, f) for f in FINDINGS if f.endswith((".laz", ".las"))]
+    out = subprocess.run([sys.executable, os.path.join(root, "fuzz", "fuzz.py"), "las", "-replay-each", *laz],
+                         capture_output=True, text=True, timeout=600, env=dict(os.environ, RUST_BACKTRACE="0"))
+    assert out.returncode == 0, out.stdout + out.stderr[-2000:]
+    assert f"{len(laz)} inputs replayed one a process, 0 failed" in out.stdout

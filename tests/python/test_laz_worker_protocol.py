@@ -1,4 +1,4 @@
-"""The framing between the parent and its LAZ worker (io/las.py, "after a panic"): JSON headers and
+"""The framing between the parent and its LAZ worker (io/laz_worker.py): JSON headers and
 raw array bytes, nothing that runs code when read. A worker that sends anything else is a ValueError
 naming the file, whatever the bytes."""
 from __future__ import annotations
@@ -12,7 +12,7 @@ import threading
 import numpy as np
 import pytest
 
-from sprintblur.io import las
+from sprintblur.io import las, laz_worker
 from sprintblur.io.recording import PointRecording
 
 # A stand-in worker: reads one request, answers with the bytes of the file given and exits.
@@ -50,11 +50,11 @@ def good_laz(tmp_path):
 
 
 @pytest.fixture
-def after_panic(monkeypatch):
-    monkeypatch.setattr(las, "_PANICKED", True)
-    monkeypatch.setattr(las._Worker, "_idle", [])
+def fresh_workers(monkeypatch):
+    """An empty worker pool for the test (and its workers gone after it)."""
+    monkeypatch.setattr(laz_worker.Worker, "_idle", [])
     yield
-    for w in las._Worker._idle:
+    for w in laz_worker.Worker._idle:
         w._retire()
 
 
@@ -64,7 +64,7 @@ def worker_replying(monkeypatch, tmp_path):
     def use(reply: bytes, then=""):
         path = tmp_path / "reply.bin"
         path.write_bytes(reply)
-        monkeypatch.setattr(las._Worker, "COMMAND", ("-c", _FAKE + then, str(path)))
+        monkeypatch.setattr(laz_worker.Worker, "COMMAND", ("-c", _FAKE + then, str(path)))
     return use
 
 
@@ -113,7 +113,7 @@ MALFORMED = {
 
 
 @pytest.mark.parametrize("case", sorted(MALFORMED))
-def test_a_malformed_reply_is_a_value_error_naming_the_file_and_the_problem(case, good_laz, after_panic,
+def test_a_malformed_reply_is_a_value_error_naming_the_file_and_the_problem(case, good_laz, fresh_workers,
                                                                              worker_replying):
     reply, problem = MALFORMED[case]
     worker_replying(reply)
@@ -122,27 +122,27 @@ def test_a_malformed_reply_is_a_value_error_naming_the_file_and_the_problem(case
     msg = str(e.value)
     assert msg.startswith(f"{good_laz}: cannot read LAZ (the LAZ worker sent a malformed reply: "), msg
     assert problem in msg, msg
-    assert type(e.value) is ValueError and las._Worker._idle == []     # that worker is not asked again
+    assert type(e.value) is ValueError and laz_worker.Worker._idle == []     # that worker is not asked again
 
 
-def test_a_malformed_chunk_is_a_value_error_too(good_laz, after_panic, worker_replying):
+def test_a_malformed_chunk_is_a_value_error_too(good_laz, fresh_workers, worker_replying):
     worker_replying(_frame(_points_header(rows=5), _payload(5)))
     with pytest.raises(ValueError, match="5 points, more than the 4 asked for"):
         list(las.iter_las(good_laz, chunk_points=4))
     worker_replying(_frame({"kind": "dropped", "panicked": False}))
     with pytest.raises(ValueError, match="a reply of kind 'dropped' to a chunk request"):
         list(las.iter_las(good_laz, chunk_points=4))
-    assert las._Worker._idle == []
+    assert laz_worker.Worker._idle == []
 
 
-def test_an_error_reply_is_raised_as_its_message(good_laz, after_panic, worker_replying):
+def test_an_error_reply_is_raised_as_its_message(good_laz, fresh_workers, worker_replying):
     worker_replying(_frame({"kind": "error", "panicked": False,
                                    "error": {"type": "ValueError", "message": "x.laz: the reason"}}))
     with pytest.raises(ValueError, match="^x.laz: the reason$"):
         las.read_las(good_laz)
 
 
-def test_a_worker_that_dies_in_the_middle_of_a_reply_is_a_crash(good_laz, after_panic, worker_replying):
+def test_a_worker_that_dies_in_the_middle_of_a_reply_is_a_crash(good_laz, fresh_workers, worker_replying):
     worker_replying(_frame(_points_header(), _payload()[:20]), then="; import os, signal; os.kill(os.getpid(), 9)")
     with pytest.raises(ValueError, match="crashed the process decoding it: killed by SIGKILL"):
         las.read_las(good_laz)
@@ -173,8 +173,8 @@ def test_a_recording_round_trips_through_the_framing():
             "time_source": None, "frame": np.arange(n, dtype=np.int64), "las_version": "1.4", "flag": np.ones(n, bool)}
     rec = PointRecording(rng.normal(size=(n, 3)), np.sort(rng.uniform(0, 2, n)), reflectivity=rng.integers(0, 255, n),
                          tag=rng.integers(0, 4, n), return_index=rng.integers(0, 2, n), metadata=meta)
-    kind, got, panicked = _through_a_pipe(lambda f: las._write_reply(f, "chunk", rec, True),
-                                          lambda f: las._read_reply(f, n))
+    kind, got, panicked = _through_a_pipe(lambda f: laz_worker._write_reply(f, "chunk", rec, True),
+                                          lambda f: laz_worker._read_reply(f, n))
     assert (kind, panicked) == ("chunk", True)
     assert list(got.metadata) == list(rec.metadata)                       # the same keys, in order
     for k, v in rec.metadata.items():
@@ -185,8 +185,8 @@ def test_a_recording_round_trips_through_the_framing():
     for k, v in rec.columns().items():
         assert got.columns()[k].dtype == v.dtype and np.array_equal(got.columns()[k], v), k
     assert set(got.columns()) == set(rec.columns()) and got.device == {}
-    with pytest.raises(las._Malformed, match="more than the 29,999 asked for"):
-        _through_a_pipe(lambda f: las._write_reply(f, "ok", rec, False), lambda f: las._read_reply(f, n - 1))
+    with pytest.raises(laz_worker._Malformed, match="more than the 29,999 asked for"):
+        _through_a_pipe(lambda f: laz_worker._write_reply(f, "ok", rec, False), lambda f: laz_worker._read_reply(f, n - 1))
 
 
 def test_an_error_that_is_not_on_the_list_is_sent_as_a_runtime_error():
@@ -195,18 +195,19 @@ def test_an_error_that_is_not_on_the_list_is_sent_as_a_runtime_error():
 
     for err, want in ((UnicodeDecodeError("utf-8", b"\xff", 0, 1, "bad"), ValueError),
                       (KeyError("k"), LookupError), (Odd("odd"), RuntimeError)):
-        kind, got, _ = _through_a_pipe(lambda f: las._write_reply(f, "error", err, False),
-                                       lambda f: las._read_reply(f, 0))
+        kind, got, _ = _through_a_pipe(lambda f: laz_worker._write_reply(f, "error", err, False),
+                                       lambda f: laz_worker._read_reply(f, 0))
         assert kind == "error" and type(got) is want
         assert str(got) == (str(err) if want is not RuntimeError else "Odd: odd")
 
 
-def test_the_real_worker_reads_what_this_process_reads(good_laz, after_panic):
-    las._PANICKED = False
-    ref, ref_chunks = las.read_las(good_laz), list(las.iter_las(good_laz, chunk_points=10))
-    las._PANICKED = True
+def test_the_real_worker_reads_what_this_process_reads(good_laz, fresh_workers):
+    laspy = las._laspy()
+    limits = las.resolve(None)
+    ref = las.read_here(laspy, good_laz, None, limits)
+    ref_chunks = list(las.iter_here(laspy, good_laz, 10, limits))
     got, chunks = las.read_las(good_laz), list(las.iter_las(good_laz, chunk_points=10))
-    assert len(las._Worker._idle) == 1
+    assert len(laz_worker.Worker._idle) == 1
     for a, b in [(ref, got), *zip(ref_chunks, chunks)]:
         assert a.metadata.keys() == b.metadata.keys()
         assert all(np.array_equal(a.metadata[k], b.metadata[k]) for k in a.metadata)
@@ -215,12 +216,10 @@ def test_the_real_worker_reads_what_this_process_reads(good_laz, after_panic):
     assert len(chunks) == 3
     with pytest.raises(ValueError, match="reading limit"):
         las.read_las(good_laz, limits={"max_points": 5})
-    assert len(las._Worker._idle) == 1
+    assert len(laz_worker.Worker._idle) == 1
 
 
-@pytest.mark.parametrize("panicked", [False, True])
-def test_a_bytes_path_is_read_as_the_path(good_laz, after_panic, panicked):
-    las._PANICKED = panicked
+def test_a_bytes_path_is_read_as_the_path(good_laz, fresh_workers):
     ref = las.read_las(good_laz)
     got = las.read_las(os.fsencode(good_laz))
     chunks = list(las.iter_las(os.fsencode(good_laz), chunk_points=10))
@@ -231,4 +230,4 @@ def test_a_bytes_path_is_read_as_the_path(good_laz, after_panic, panicked):
 def test_nothing_is_pickled():
     import inspect
 
-    assert "pickle" not in inspect.getsource(las)
+    assert "pickle" not in inspect.getsource(las) and "pickle" not in inspect.getsource(laz_worker)

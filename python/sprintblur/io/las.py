@@ -4,22 +4,21 @@ Coordinates are the scaled x, y, z; the time is GPS time (seconds, as stored). I
 becomes the reflectivity when it fits a byte (Livox Viewer's LAS export stores the
 reflectivity there), ``return_number - 1`` the return index. Extra-bytes dimensions named
 tag, line and frame (as the writer here stores them) are read back. LAZ needs the lazrs
-backend (``pip install lazrs``); once that backend has panicked on a damaged file in a process, the
-process decodes later LAZ files in a worker process (see "after a panic" below).
+backend (``pip install lazrs``) and is decoded in a worker process (``laz_worker``), so that no LAZ
+file can take the calling process down; the header, the LAZ description and the chunk table are
+checked here first, before any decoder trusts them.
 """
 from __future__ import annotations
 
 import contextlib
-import json
 import os
 import struct
-import threading
 
 import numpy as np
 
-from . import options
-from .limits import Limits, resolve
-from .recording import OPTIONAL_FIELDS, PointRecording
+from . import laz_worker, options
+from .limits import resolve
+from .recording import PointRecording
 
 MAX_POINTS = 1 << 36
 MAX_CHUNK_POINTS = 1 << 22
@@ -106,8 +105,6 @@ def _to_recording(path, pts, header, extra_meta) -> PointRecording:
 def check_header(path):
     """Refuse a LAS header whose sizes and counts cannot fit the file, before laspy trusts them
     (a damaged VLR count would otherwise make it loop for billions of records)."""
-    import struct
-
     size = os.path.getsize(path)
     with open(path, "rb") as f:
         head = f.read(375)
@@ -154,9 +151,62 @@ def check_header(path):
             if pos > point_offset:
                 raise ValueError(f"{path}: LAS VLR {i} runs past the point data offset {point_offset}")
     if head[104] & 0xC0:
-        table = _check_chunk_table(path, size, head, point_offset)
+        table, n_chunks = _check_chunk_table(path, size, head, point_offset)
         if laszip is not None:
+            _check_laszip_items(path, head, laszip)
+            _check_chunked_count(path, head, laszip, n_chunks)
             _check_layered_chunks(path, head, point_offset, table, laszip)
+
+
+def _announced_points(head: bytes) -> int:
+    """The header's point count: the legacy 32-bit one, or LAS 1.4's 64-bit one where larger."""
+    n_points = struct.unpack_from("<I", head, 107)[0]
+    if head[25] >= 4 and len(head) >= 255:
+        n_points = max(n_points, struct.unpack_from("<Q", head, 247)[0])
+    return n_points
+
+
+# Bytes a point holds of each LAZ item type (laszip's item kinds: POINT10, GPSTIME11, RGB12,
+# WAVEPACKET13, POINT14, RGB14, RGBNIR14, WAVEPACKET14); BYTE (0) and BYTE14 (14) carry the extra
+# bytes, any number of them.
+_ITEM_BYTES = {6: 20, 7: 8, 8: 6, 9: 29, 10: 30, 11: 6, 12: 8, 13: 29}
+_EXTRA_BYTE_ITEMS = (0, 14)
+
+
+def _check_laszip_items(path, head, laszip: bytes):
+    """The LAZ description's items must make up the header's point record. The backend sizes its
+    buffers as chunk points times the items' bytes: a crafted item size (63,251 bytes for a 20-byte
+    POINT10) made a 766-byte file allocate 3.1 GB in the chunked reader."""
+    if len(laszip) < 34:
+        raise ValueError(f"{path}: LAZ description (laszip VLR) truncated ({len(laszip)} bytes)")
+    n_items = struct.unpack_from("<H", laszip, 32)[0]
+    if len(laszip) < 34 + 6 * n_items:
+        raise ValueError(f"{path}: LAZ description announces {n_items} items in {len(laszip)} bytes")
+    record, total = struct.unpack_from("<H", head, 105)[0], 0
+    for k in range(n_items):
+        kind, isize, _version = struct.unpack_from("<HHH", laszip, 34 + 6 * k)
+        want = _ITEM_BYTES.get(kind)
+        if want is None and kind not in _EXTRA_BYTE_ITEMS:
+            raise ValueError(f"{path}: LAZ item {k} has an unknown type {kind}")
+        if want is not None and isize != want:
+            raise ValueError(f"{path}: LAZ item {k} (type {kind}) announces {isize} bytes a point; that "
+                             f"item has {want}")
+        total += isize
+    if total != record:
+        raise ValueError(f"{path}: the LAZ items hold {total} bytes a point, the header's point records "
+                         f"{record}")
+
+
+def _check_chunked_count(path, head, laszip: bytes, n_chunks: int):
+    """Chunks of a fixed size hold at most chunk size x chunk count points: a header announcing more
+    is refused before a reader allocates by it."""
+    compressor, chunk_size = struct.unpack_from("<H", laszip, 0)[0], struct.unpack_from("<I", laszip, 12)[0]
+    if compressor not in (2, 3) or chunk_size == 0xFFFFFFFF:
+        return   # point-wise, or chunks of their own sizes (walked below for the layered ones)
+    n_points = _announced_points(head)
+    if n_points > n_chunks * chunk_size:
+        raise ValueError(f"{path}: LAZ header announces {n_points:,} points; its {n_chunks:,} chunks of "
+                         f"{chunk_size:,} points hold at most {n_chunks * chunk_size:,}")
 
 
 def _check_count(path, h, n_read, limits):
@@ -180,9 +230,7 @@ def _check_count(path, h, n_read, limits):
 def _check_chunk_table(path, size, head, point_offset):
     """A LAZ chunk table whose chunk count the file cannot hold is refused: the LAZ backend
     allocates the table from that count and aborts the process when it cannot."""
-    n_points = struct.unpack_from("<I", head, 107)[0]
-    if head[25] >= 4 and len(head) >= 255:
-        n_points = max(n_points, struct.unpack_from("<Q", head, 247)[0])
+    n_points = _announced_points(head)
     with open(path, "rb") as f:
         f.seek(point_offset)
         word = f.read(8)
@@ -200,7 +248,7 @@ def _check_chunk_table(path, size, head, point_offset):
     if n_chunks > max(n_points, 1) or n_chunks > table - point_offset:
         raise ValueError(f"{path}: LAZ chunk table announces {n_chunks} chunks for {n_points} points in "
                          f"{table - point_offset} bytes of point data")
-    return table
+    return table, n_chunks
 
 
 # Layers a LAZ 1.4 item is stored in (laszip's layered compression): POINT14, RGB14, RGBNIR14,
@@ -232,9 +280,7 @@ def _check_layered_chunks(path, head, point_offset, table, laszip: bytes):
             layers += _LAYERS[kind]
         else:
             return   # an item this check does not know: left to the backend
-    n_points = struct.unpack_from("<I", head, 107)[0]
-    if head[25] >= 4 and len(head) >= 255:
-        n_points = max(n_points, struct.unpack_from("<Q", head, 247)[0])
+    n_points = _announced_points(head)
     pos, left, i = point_offset + 8, n_points, 0
     with open(path, "rb") as f:
         while left > 0 and pos < table:
@@ -249,6 +295,9 @@ def _check_layered_chunks(path, head, point_offset, table, laszip: bytes):
                                  f"{sum(sizes):,} bytes of layers, which the point data (to byte {table}) "
                                  f"cannot hold")
             pos, left, i = end, left - count, i + 1
+    if left > 0:
+        raise ValueError(f"{path}: LAZ header announces {n_points:,} points; its {i:,} chunks hold "
+                         f"{n_points - left:,}")
 
 
 @contextlib.contextmanager
@@ -266,9 +315,24 @@ def _refused_as_value_error(laspy, path):
     except BaseException as e:
         if not _is_backend_panic(e):
             raise
-        global _PANICKED
-        _PANICKED = True
+        global _PANICS
+        _PANICS += 1
         raise ValueError(f"{path}: cannot read LAZ (the LAZ backend failed: {e})") from None
+
+
+# Panics of the LAZ backend in this process (a worker's count: the calling process decodes no LAZ).
+_PANICS = 0
+
+
+def panicked() -> bool:
+    return _PANICS > 0
+
+
+def _compressed(path) -> bool:
+    """Whether the LAS header (already checked by check_header) marks the points as LAZ."""
+    with open(path, "rb") as f:
+        f.seek(104)
+        return bool(f.read(1)[0] & 0xC0)
 
 
 def read_las(path, *, max_points=None, limits=None) -> PointRecording:
@@ -279,12 +343,12 @@ def read_las(path, *, max_points=None, limits=None) -> PointRecording:
     limits = resolve(limits)
     max_points = options.count("max_points", max_points)
     check_header(path)
-    if _PANICKED and _compressed(path):
-        return _Worker.read(path, max_points, limits)
-    return _read_las_here(laspy, path, max_points, limits)
+    if _compressed(path):
+        return laz_worker.Worker.read(path, max_points, limits)
+    return read_here(laspy, path, max_points, limits)
 
 
-def _read_las_here(laspy, path, max_points, limits) -> PointRecording:
+def read_here(laspy, path, max_points, limits) -> PointRecording:
     with _refused_as_value_error(laspy, path), laspy.open(path, laz_backend=_laz_backend(laspy, path)) as reader:
         h = reader.header
         if h.are_points_compressed:
@@ -307,13 +371,13 @@ def iter_las(path, *, chunk_points: int = 1_000_000, limits=None):
     limits = resolve(limits)
     chunk_points = options.count("chunk_points", chunk_points, allow_none=False, minimum=1)
     check_header(path)
-    if _PANICKED and _compressed(path):
-        yield from _Worker.chunks(path, chunk_points, limits)
+    if _compressed(path):
+        yield from laz_worker.Worker.chunks(path, chunk_points, limits)
     else:
-        yield from _iter_las_here(laspy, path, chunk_points, limits)
+        yield from iter_here(laspy, path, chunk_points, limits)
 
 
-def _iter_las_here(laspy, path, chunk_points, limits):
+def iter_here(laspy, path, chunk_points, limits):
     with _refused_as_value_error(laspy, path), laspy.open(path, laz_backend=_laz_backend(laspy, path)) as reader:
         h = reader.header
         if h.are_points_compressed:
@@ -327,352 +391,6 @@ def _iter_las_here(laspy, path, chunk_points, limits):
             yield _to_recording(path, pts, h, {})
         if total != h.point_count:
             raise ValueError(f"{path}: LAS header announces {h.point_count} points, {total} read")
-
-
-# ----------------------------------------------------------------------------- after a panic
-# A Rust panic inside the LAZ backend unwinds through code that makes no promise about the state it
-# leaves (pyo3 turns it into PanicException so that the process survives the moment, not so that it
-# may go on using the backend). Damaged files make the backend panic often; a process that went on
-# decoding after hundreds of panics was seen to die of a segmentation fault, with no Python error to
-# report. So once the backend has panicked in this process, LAZ files are decoded in a worker
-# process instead, and a worker whose backend panicked is retired after answering: no process decodes
-# LAZ after a panic of its own backend, and a worker that dies anyway (a signal) is a ValueError
-# naming the file here.
-
-_PANICKED = False
-
-
-def _compressed(path) -> bool:
-    """Whether the LAS header (already checked by check_header) marks the points as LAZ."""
-    with open(path, "rb") as f:
-        f.seek(104)
-        return bool(f.read(1)[0] & 0xC0)
-
-
-# The messages between this process and a worker are frames: a 4-byte little-endian length, a
-# JSON header of that length, then the raw bytes of the arrays the header lists (C order, in the
-# order listed). JSON and raw numbers cannot run code when read, so a worker that a damaged file
-# took over can at worst send a malformed frame, which is a ValueError naming the file here; every
-# size in a reply is checked against what was asked for before anything is allocated.
-
-_HEADER_MAX = 1 << 20              # bytes of JSON in one frame (a reply's metadata is a few hundred)
-_MESSAGE_MAX = 1 << 16             # characters of an error message sent back
-_ARRAYS_MAX = 32
-# Little-endian (or byte-sized) numbers only: no object, string or structured dtypes.
-_DTYPES = frozenset({"|b1", "|i1", "|u1", "<i2", "<u2", "<i4", "<u4", "<i8", "<u8", "<f4", "<f8"})
-_COLUMNS = ("points", "times", *OPTIONAL_FIELDS)
-_REPLY_KINDS = frozenset({"ok", "chunk", "end", "dropped", "error"})
-# Exceptions a worker's error reply may name, rebuilt here from their message alone.
-_EXCEPTIONS = {e.__name__: e for e in (ValueError, TypeError, RuntimeError, NotImplementedError, AttributeError,
-                                       OSError, MemoryError, IndexError, LookupError, ArithmeticError)}
-
-
-def _write_frame(f, header: dict, arrays=()):
-    data = json.dumps(header, separators=(",", ":")).encode("utf-8")
-    if len(data) > _HEADER_MAX:
-        raise ValueError(f"a LAZ worker message header of {len(data)} bytes is beyond {_HEADER_MAX}")
-    f.write(struct.pack("<I", len(data)))
-    f.write(data)
-    for a in arrays:
-        f.write(a.reshape(-1).view(np.uint8))
-    f.flush()
-
-
-def _read_exact(f, n: int, what: str, *, first=False) -> bytes:
-    data = f.read(n)
-    if len(data) < n:
-        if first and not data:
-            raise EOFError
-        raise _Truncated(f"the {what} ends after {len(data)} of {n} bytes")
-    return data
-
-
-class _Malformed(Exception):
-    """A frame that does not follow the framing; turned into a ValueError naming the file."""
-
-
-class _Truncated(_Malformed):
-    """A frame cut short: a worker killed while writing, or one that stopped in the middle."""
-
-
-def _read_header(f) -> dict:
-    """The JSON header of the next frame; EOFError when the stream ends before it."""
-    (n,) = struct.unpack("<I", _read_exact(f, 4, "frame length", first=True))
-    if n > _HEADER_MAX:
-        raise _Malformed(f"a header of {n:,} bytes, beyond {_HEADER_MAX:,}")
-    try:
-        header = json.loads(_read_exact(f, n, "header").decode("utf-8"))
-    except (ValueError, RecursionError) as e:   # JSONDecodeError, UnicodeDecodeError, nesting
-        raise _Malformed(f"the header is not JSON ({type(e).__name__})") from None
-    if not isinstance(header, dict):
-        raise _Malformed(f"the header is a JSON {type(header).__name__}, not an object")
-    return header
-
-
-def _count(value, what: str) -> int:
-    if type(value) is not int or value < 0:
-        raise _Malformed(f"{what} is {_shown(value)}, not a count")
-    return value
-
-
-def _shown(value) -> str:
-    s = repr(value)
-    return s if len(s) <= 80 else s[:77] + "..."
-
-
-def _read_array(f, entry, rows: int, part: str, name: str) -> np.ndarray:
-    dtype = entry.get("dtype")
-    if not isinstance(dtype, str) or dtype not in _DTYPES:
-        raise _Malformed(f"{part} {name!r} has dtype {_shown(dtype)}, not one of {', '.join(sorted(_DTYPES))}")
-    shape = entry.get("shape")
-    want = [rows, 3] if (part, name) == ("column", "points") else [rows]
-    if not isinstance(shape, list) or [_count(s, f"a dimension of {part} {name!r}") for s in shape] != want:
-        raise _Malformed(f"{part} {name!r} has shape {_shown(shape)}, expected {want}")
-    a = np.empty(want, np.dtype(dtype))
-    view, got = memoryview(a.reshape(-1).view(np.uint8)), 0
-    while got < len(view):
-        k = f.readinto(view[got:])
-        if not k:
-            raise _Truncated(f"the data of {part} {name!r} ends after {got} of {len(view)} bytes")
-        got += k
-    return a
-
-
-def _read_reply(f, max_rows: int):
-    """(kind, value, panicked) from the worker: value a PointRecording ("ok", "chunk"), an exception
-    to raise ("error") or None. Raises EOFError when the worker closed the stream before a reply,
-    _Malformed when a reply breaks the framing or holds more than ``max_rows`` points."""
-    header = _read_header(f)
-    kind, panicked = header.get("kind"), header.get("panicked")
-    if not isinstance(kind, str) or kind not in _REPLY_KINDS:
-        raise _Malformed(f"unknown reply kind {_shown(kind)}")
-    if type(panicked) is not bool:
-        raise _Malformed(f"'panicked' is {_shown(panicked)}, not true or false")
-    arrays = header.get("arrays", [])
-    if kind not in ("ok", "chunk") and arrays:
-        raise _Malformed(f"arrays in a reply of kind {kind!r}")
-    if kind == "error":
-        err = header.get("error")
-        if not isinstance(err, dict) or not isinstance(err.get("message"), str) or \
-                not isinstance(err.get("type"), str) or err["type"] not in _EXCEPTIONS:
-            raise _Malformed(f"an error reply without a known exception type and a message: {_shown(err)}")
-        return kind, _EXCEPTIONS[err["type"]](err["message"]), panicked
-    if kind not in ("ok", "chunk"):
-        return kind, None, panicked
-    return kind, _read_recording(f, header, arrays, max_rows), panicked
-
-
-def _read_recording(f, header, arrays, max_rows) -> PointRecording:
-    rows = _count(header.get("rows"), "the point count")
-    if rows > max_rows:
-        raise _Malformed(f"{rows:,} points, more than the {max_rows:,} asked for")
-    meta, device, order = header.get("metadata"), header.get("device"), header.get("metadata_keys")
-    if not isinstance(meta, dict) or not isinstance(device, dict):
-        raise _Malformed("a recording without metadata and device objects")
-    if not isinstance(arrays, list) or len(arrays) > _ARRAYS_MAX:
-        raise _Malformed(f"the array list is {_shown(arrays)}")
-    columns, meta_arrays = {}, {}
-    for entry in arrays:
-        if not isinstance(entry, dict) or entry.get("part") not in ("column", "metadata") or \
-                not isinstance(entry.get("name"), str):
-            raise _Malformed(f"an array entry {_shown(entry)} without a part (column or metadata) and a name")
-        part, name = entry["part"], entry["name"]
-        into = columns if part == "column" else meta_arrays
-        if part == "column" and name not in _COLUMNS:
-            raise _Malformed(f"unknown column {name!r}")
-        if name in into or (part == "metadata" and name in meta):
-            raise _Malformed(f"{part} {name!r} sent twice")
-        into[name] = _read_array(f, entry, rows, part, name)
-    if "points" not in columns or "times" not in columns:
-        raise _Malformed("a recording without points and times")
-    if not isinstance(order, list) or not all(isinstance(k, str) for k in order) or \
-            len(order) != len(meta) + len(meta_arrays) or set(order) != set(meta) | set(meta_arrays):
-        raise _Malformed("the metadata keys do not match the metadata sent")
-    metadata = {k: meta_arrays[k] if k in meta_arrays else meta[k] for k in order}
-    try:
-        return PointRecording(**columns, device=device, metadata=metadata)
-    except (ValueError, TypeError) as e:   # pragma: no cover - the shapes and dtypes are checked above
-        raise _Malformed(f"not a recording ({e})") from None
-
-
-def _write_reply(f, kind, value, panicked):
-    header = {"kind": kind, "panicked": bool(panicked)}
-    arrays = []
-    if kind == "error":
-        t = next((c for c in type(value).__mro__ if _EXCEPTIONS.get(c.__name__) is c), None)
-        message = str(value) if t is not None else f"{type(value).__name__}: {value}"
-        header["error"] = {"type": (t or RuntimeError).__name__, "message": message[:_MESSAGE_MAX]}
-    elif kind in ("ok", "chunk"):
-        entries = []
-        parts = [("column", k, v) for k, v in value.columns().items()]
-        parts += [("metadata", k, v) for k, v in value.metadata.items() if isinstance(v, np.ndarray)]
-        for part, name, a in parts:
-            a = np.ascontiguousarray(a)
-            if a.dtype.str not in _DTYPES and a.dtype.newbyteorder("<").str in _DTYPES:
-                a = a.astype(a.dtype.newbyteorder("<"))
-            entries.append({"part": part, "name": name, "dtype": a.dtype.str, "shape": list(a.shape)})
-            arrays.append(a)
-        header.update(rows=len(value), arrays=entries, device=value.device,
-                      metadata={k: v for k, v in value.metadata.items() if not isinstance(v, np.ndarray)},
-                      metadata_keys=list(value.metadata))
-    _write_frame(f, header, arrays)
-
-
-class _Worker:
-    """A child process decoding LAZ files on request (see above); idle ones are kept for reuse."""
-
-    COMMAND = ("-c", "from sprintblur.io.las import _worker_main; _worker_main()")
-    _idle: list = []
-    _lock = threading.Lock()
-
-    def __init__(self):
-        import subprocess
-        import sys
-
-        env = dict(os.environ)
-        # The same modules as this process, wherever they were imported from.
-        env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p and os.path.isdir(p))
-        self.proc = subprocess.Popen([sys.executable, *self.COMMAND], stdin=subprocess.PIPE,
-                                     stdout=subprocess.PIPE, env=env)
-
-    @classmethod
-    def _take(cls):
-        with cls._lock:
-            while cls._idle:
-                w = cls._idle.pop()
-                if w.proc.poll() is None:
-                    return w
-        return cls()
-
-    def _give_back(self):
-        with self._lock:
-            self._idle.append(self)
-
-    def _retire(self):
-        with contextlib.suppress(OSError, ValueError):
-            self.proc.stdin.close()
-        with contextlib.suppress(Exception):
-            self.proc.wait(timeout=10)
-        if self.proc.poll() is None:
-            self.proc.kill()
-            self.proc.wait()
-
-    def _ask(self, path, request, max_rows=0):
-        try:
-            _write_frame(self.proc.stdin, request)
-            reply = _read_reply(self.proc.stdout, max_rows)
-        except _Malformed as e:
-            self._retire()
-            if not (isinstance(e, _Truncated) and self.proc.returncode):   # else it died while writing
-                raise ValueError(f"{path}: cannot read LAZ (the LAZ worker sent a malformed reply: {e})") from None
-            self._crashed(path)
-        except (EOFError, OSError, ValueError):
-            self._retire()
-            self._crashed(path)
-        kind, value, panicked = reply
-        if panicked:
-            self._retire()
-        return kind, value, panicked
-
-    def _crashed(self, path):
-        import signal
-
-        code = self.proc.returncode
-        how = (f"killed by {signal.Signals(-code).name}" if code is not None and code < 0 and
-               -code in signal.valid_signals() else f"exit status {code}")
-        raise ValueError(f"{path}: cannot read LAZ (the LAZ backend crashed the process decoding it: "
-                         f"{how})") from None
-
-    @staticmethod
-    def _limits(limits):
-        return {"max_bytes": limits.max_bytes, "max_points": limits.max_points}
-
-    @classmethod
-    def read(cls, path, max_points, limits):
-        w = cls._take()
-        request = {"op": "read", "path": path, "max_points": max_points, "limits": cls._limits(limits)}
-        rows = limits.max_points if max_points is None else min(max_points, limits.max_points)
-        kind, value, panicked = w._ask(path, request, rows)
-        if kind not in ("ok", "error"):
-            w._unexpected(path, kind, "a read")
-        if not panicked:
-            w._give_back()
-        if kind == "error":
-            raise value
-        return value
-
-    def _unexpected(self, path, kind, request):
-        self._retire()
-        raise ValueError(f"{path}: cannot read LAZ (the LAZ worker sent a malformed reply: a reply of kind "
-                         f"{kind!r} to {request})")
-
-    @classmethod
-    def chunks(cls, path, chunk_points, limits):
-        w = cls._take()
-        request = {"op": "iter", "path": path, "chunk_points": chunk_points, "limits": cls._limits(limits)}
-        rows, done = min(chunk_points, limits.max_points), False
-        try:
-            while True:
-                kind, value, panicked = w._ask(path, request, rows)
-                request = {"op": "next"}
-                if kind in ("error", "end"):
-                    done = True
-                    if not panicked:
-                        w._give_back()
-                    if kind == "error":
-                        raise value
-                    return
-                if kind != "chunk":
-                    done = True
-                    w._unexpected(path, kind, "a chunk request")
-                yield value
-        finally:
-            if not done and w.proc.poll() is None:   # the caller stopped early: drop the iteration
-                with contextlib.suppress(ValueError):
-                    kind, _, panicked = w._ask(path, {"op": "drop"})
-                    if not panicked:
-                        w._give_back()
-
-
-def _worker_main():
-    """The worker's loop: requests on the protocol stream, one reply each; leaves after a panic
-    (or a request it cannot read)."""
-    # The protocol has stdin and stdout to itself: whatever else writes to fd 1 goes to stderr.
-    rfile = os.fdopen(os.dup(0), "rb")
-    wfile = os.fdopen(os.dup(1), "wb")
-    os.dup2(2, 1)
-    laspy = _laspy()
-    chunks = None
-    while True:
-        try:
-            request = _read_header(rfile)
-            op = request["op"]
-            if op in ("read", "iter"):
-                path, limits = request["path"], Limits(**request["limits"])
-        except (EOFError, _Malformed, KeyError, TypeError, ValueError):
-            return
-        try:
-            if op == "read":
-                reply = ("ok", _read_las_here(laspy, path, request["max_points"], limits))
-            elif op == "iter":
-                chunks = _iter_las_here(laspy, path, request["chunk_points"], limits)
-                reply = ("chunk", next(chunks))
-            elif op == "next":
-                reply = ("chunk", next(chunks))
-            elif op == "drop":
-                chunks, reply = None, ("dropped", None)
-            else:
-                return
-        except StopIteration:
-            chunks, reply = None, ("end", None)
-        except Exception as e:   # noqa: BLE001 - sent back and raised there
-            chunks, reply = None, ("error", e)
-        try:
-            _write_reply(wfile, *reply, _PANICKED)
-        except (TypeError, ValueError) as e:   # something in the reply the framing cannot carry
-            _write_reply(wfile, "error", RuntimeError(f"the LAZ worker cannot send its reply: {e}"), _PANICKED)
-        if _PANICKED:
-            return
 
 
 def write_las(path, columns: dict, *, scale: float = 1e-4, compress=None):
