@@ -31,7 +31,7 @@ def _instrument_readers(atheris):
         mod = importlib.import_module(f"sprintblur.io.{info.name}")
         # Not readers; and the LAZ worker's pipe reads return as the kernel hands bytes over, so its
         # loop counts (coverage) would differ from run to run and the short pass would not repeat.
-        if info.name in ("writers", "atomic", "laz_worker"):
+        if info.name in ("writers", "atomic", "laz_worker", "laz_worker_main"):
             continue
         for obj in list(vars(mod).values()):
             funcs = [obj] if inspect.isfunction(obj) else (

@@ -207,9 +207,10 @@ def _laz_declaring(tmp_path, n_declared):
 def test_laz_declaring_6e7_points(tmp_path):
     p = _laz_declaring(tmp_path, 60_000_000)
     assert os.path.getsize(p) < 20_000
-    msg = _refused(p, "max_points")
+    # What its one chunk can hold is checked before the reading budget.
+    msg = _refused(p, "its 1 chunks of 50,000 points hold at most 50,000")
     assert "60,000,000" in msg
-    with pytest.raises(ValueError, match=str(p)):   # streamed: the data ends long before 6e7 points
+    with pytest.raises(ValueError, match=str(p)):   # streamed: refused the same way
         for _ in iter_chunks(p):
             pass
     peak, out = _peak_rss_mb(_read_in_child(p) + _read_in_child(p, "iter_chunks"))

@@ -173,8 +173,8 @@ def test_a_recording_round_trips_through_the_framing():
             "time_source": None, "frame": np.arange(n, dtype=np.int64), "las_version": "1.4", "flag": np.ones(n, bool)}
     rec = PointRecording(rng.normal(size=(n, 3)), np.sort(rng.uniform(0, 2, n)), reflectivity=rng.integers(0, 255, n),
                          tag=rng.integers(0, 4, n), return_index=rng.integers(0, 2, n), metadata=meta)
-    kind, got, panicked = _through_a_pipe(lambda f: laz_worker._write_reply(f, "chunk", rec, True),
-                                          lambda f: laz_worker._read_reply(f, n))
+    kind, got, panicked = _through_a_pipe(lambda f: laz_worker.write_reply(f, "chunk", rec, True),
+                                          lambda f: laz_worker.read_reply(f, n))
     assert (kind, panicked) == ("chunk", True)
     assert list(got.metadata) == list(rec.metadata)                       # the same keys, in order
     for k, v in rec.metadata.items():
@@ -185,8 +185,8 @@ def test_a_recording_round_trips_through_the_framing():
     for k, v in rec.columns().items():
         assert got.columns()[k].dtype == v.dtype and np.array_equal(got.columns()[k], v), k
     assert set(got.columns()) == set(rec.columns()) and got.device == {}
-    with pytest.raises(laz_worker._Malformed, match="more than the 29,999 asked for"):
-        _through_a_pipe(lambda f: laz_worker._write_reply(f, "ok", rec, False), lambda f: laz_worker._read_reply(f, n - 1))
+    with pytest.raises(laz_worker.Malformed, match="more than the 29,999 asked for"):
+        _through_a_pipe(lambda f: laz_worker.write_reply(f, "ok", rec, False), lambda f: laz_worker.read_reply(f, n - 1))
 
 
 def test_an_error_that_is_not_on_the_list_is_sent_as_a_runtime_error():
@@ -195,8 +195,8 @@ def test_an_error_that_is_not_on_the_list_is_sent_as_a_runtime_error():
 
     for err, want in ((UnicodeDecodeError("utf-8", b"\xff", 0, 1, "bad"), ValueError),
                       (KeyError("k"), LookupError), (Odd("odd"), RuntimeError)):
-        kind, got, _ = _through_a_pipe(lambda f: laz_worker._write_reply(f, "error", err, False),
-                                       lambda f: laz_worker._read_reply(f, 0))
+        kind, got, _ = _through_a_pipe(lambda f: laz_worker.write_reply(f, "error", err, False),
+                                       lambda f: laz_worker.read_reply(f, 0))
         assert kind == "error" and type(got) is want
         assert str(got) == (str(err) if want is not RuntimeError else "Odd: odd")
 

@@ -16,9 +16,9 @@ def register(sub) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="examples:\n  sprintblur analyze sprint.lvx -o profile/ --body-mass 75 --stature 1.80\n"
                "  sprintblur analyze runner.csv --track-axes --no-extract -o profile/ --splits 10,20,30")
-    from ._common import add_input_options
+    from .inputs import add_reading_options
 
-    add_input_options(p)
+    add_reading_options(p)
     p.add_argument("-o", "--output", required=True, help="output folder")
     p.add_argument("--body-mass", type=float, metavar="KG", help="body mass: gives the force-velocity profile")
     p.add_argument("--stature", type=float, metavar="M", help="stature: air drag and the optimal profile")
@@ -31,29 +31,18 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from ..extraction import ExtractionConfig  # noqa: F401  (fail early if unavailable)
-    from ..io.read import read
-    from ..mounting import Mounting
     from ..sprint import analyze_sprint, write_profile
     from ..sprint.splits import parse_splits
+    from .inputs import InputOptions
 
     splits = parse_splits(args.splits)
-    box = None
-    if args.lane_box:
-        try:
-            v = [float(x) for x in args.lane_box.split(",")]
-        except ValueError:
-            raise ValueError(f"--lane-box must be six numbers, got {args.lane_box!r}") from None
-        if len(v) != 6:
-            raise ValueError(f"--lane-box must be six numbers, got {len(v)}")
-        box = ((v[0], v[1]), (v[2], v[3]), (v[4], v[5]))
-    rec = read(args.input, format=args.input_format)
+    opts = InputOptions.from_args(args)
+    rec = opts.read()
     if len(rec) == 0:
-        raise ValueError(f"{args.input}: the file holds no points")
-    mount = Mounting.parse(args.mount) if args.mount else None
+        raise ValueError(f"{opts.path}: the file holds no points")
     a = analyze_sprint(rec, body_mass=args.body_mass, stature=args.stature, splits=splits,
-                       temperature=args.temperature, pressure=args.pressure, wind=args.wind, mounting=mount,
-                       track_axes=args.track_axes, extract=not args.no_extract, lane_box=box)
+                       temperature=args.temperature, pressure=args.pressure, wind=args.wind, mounting=opts.mount,
+                       track_axes=opts.track_axes, extract=opts.extract, lane_box=opts.lane_box)
     out = write_profile(args.output, a, overwrite=args.overwrite, protect=[args.input])
     pr = a.profile
     for n in pr["notes"]:

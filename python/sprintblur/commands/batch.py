@@ -26,7 +26,11 @@ def register(sub) -> None:
     p.add_argument("--method", choices=METHODS, default="proposed", help="what to apply (default proposed)")
     p.add_argument("--format", choices=("pcd", "ply", "las", "laz", "csv", "npz"), default=None,
                    help="frame files (default pcd)")
-    p.add_argument("--config", metavar="JSON", help="chain parameters, passed to correct")
+    from .inputs import add_chain_options, add_reading_options
+
+    # The input options of correct, given to every recording's correct.
+    add_reading_options(p, positional=False)
+    add_chain_options(p)
     p.set_defaults(func=run)
 
 
@@ -36,14 +40,14 @@ def run(args) -> int:
     except ImportError:
         raise ValueError("sprintblur batch needs Dask distributed: pip install 'sprintblur[batch]'") from None
     from ..batch import run_batch
+    from .inputs import InputOptions
 
     if args.workers < 1:
         raise ValueError(f"--workers must be >= 1, got {args.workers}")
-    extra = ["--method", args.method]
+    opts = InputOptions.from_args(args, need_path=False)     # the options refused once, not per input
+    extra = ["--method", args.method, *opts.argv]
     if args.format:
         extra += ["--format", args.format]
-    if args.config:
-        extra += ["--config", args.config]
     rows = run_batch(args.inputs, args.output, scheduler=args.scheduler, workers=args.workers, extra_args=extra)
     failed = [r for r in rows if r["status"] == "failed"]
     for r in failed:

@@ -6,7 +6,8 @@ import argparse
 import numpy as np
 
 from ..config import METHODS
-from ._common import add_input_options, load_and_run
+from ._common import load_and_run
+from .inputs import InputOptions, add_input_options
 
 OUTPUT_FORMATS = ("pcd", "ply", "las", "laz", "csv", "npz")
 
@@ -62,26 +63,21 @@ def streaming_config(args, path):
     from ..extraction import ExtractionConfig
     from ..live.stream import StreamConfig, lvx_mounting
     from ..mounting import Mounting
-    from ._common import chain_config, parse_lane_box
 
-    stored = lvx_mounting(path)
-    if args.mount:
-        mount = Mounting.parse(args.mount)
-    elif args.track_axes:
+    opts = InputOptions.from_args(args, path)
+    if opts.mount is not None:
+        mount = opts.mount
+    elif opts.track_axes:
         mount = Mounting(0.0, 0.0, 0.0)
     else:
-        mount = stored or Mounting()
-    ext = ExtractionConfig()
-    if args.lane_box:
-        v = parse_lane_box(args.lane_box)
-        ext = ExtractionConfig(lane_box=((v[0], v[1]), (v[2], v[3]), (v[4], v[5])))
-    return StreamConfig(method=args.method, chain=chain_config(args), extraction=ext, mount=mount,
-                        extract=not args.no_extract)
+        mount = lvx_mounting(path) or Mounting()
+    return StreamConfig(method=args.method, chain=opts.chain, extraction=opts.extraction() or ExtractionConfig(),
+                        mount=mount, extract=opts.extract)
 
 
 def run_streaming(args) -> int:
     from ..live.stream import write_lvx_frames
-    from ._common import check_input_file
+    from .inputs import check_input_file
 
     path = check_input_file(args.input)
     if args.input_format not in (None, "lvx"):
@@ -105,8 +101,9 @@ def run(args) -> int:
 
     if getattr(args, "streaming", False):
         return run_streaming(args)
+    opts = InputOptions.from_args(args)
     check_output(args)
-    job = load_and_run(args, [args.method])
+    job = load_and_run(opts, [args.method])
     result = job.results[args.method]
     fmt = args.format or (None if args.one_file else "pcd")
     written = write_frames(args.output, result.frames, format=fmt, one_file=args.one_file,

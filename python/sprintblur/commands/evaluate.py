@@ -76,7 +76,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def _check(args) -> None:
     """Options refused before the model is loaded or anything is run."""
     from ..io.atomic import check_output_folder
-    from ._common import check_input_file
+    from .inputs import check_input_file
 
     if args.repeats < 1:
         raise ValueError(f"--repeats must be >= 1, got {args.repeats}")

@@ -13,14 +13,17 @@ def register(sub) -> None:
                        epilog="examples:\n  sprintblur info\n  sprintblur info sprint.lvx")
     p.add_argument("input", nargs="?", help="a recording to describe")
     p.add_argument("--input-format", metavar="NAME", help="force a reader instead of detecting it")
+    from .inputs import add_text_options
+
+    add_text_options(p)
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
     if args.input:
-        from ..io.read import read
+        from .inputs import InputOptions
 
-        rec = read(args.input, format=args.input_format)
+        rec = InputOptions.from_args(args).read()
         print(f"{args.input}: {rec.metadata.get('detected', '?')}, {len(rec)} points, {rec.duration:.3f} s")
         cols = [c for c in ("time_ns", "reflectivity", "tag", "line", "return_index") if getattr(rec, c) is not None]
         print(f"fields: points, times{''.join(', ' + c for c in cols)}")

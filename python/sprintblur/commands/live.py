@@ -36,20 +36,15 @@ def add_stream_options(p) -> None:
 
 
 def stream_config(args):
-    from ..config import ChainConfig
     from ..extraction import ExtractionConfig
     from ..live.stream import StreamConfig
     from ..mounting import Mounting
-    from ._common import check_input_file, parse_lane_box
+    from .inputs import InputOptions
 
-    chain = ChainConfig.from_file(check_input_file(args.config, "JSON file")) if args.config else ChainConfig()
-    chain = chain.replace(drop_sparse_frames=True)
-    ext = ExtractionConfig()
-    if args.lane_box:
-        v = parse_lane_box(args.lane_box)
-        ext = ExtractionConfig(lane_box=((v[0], v[1]), (v[2], v[3]), (v[4], v[5])))
-    mount = Mounting.parse(args.mount) if args.mount else Mounting()
-    return StreamConfig(method=args.method, chain=chain, extraction=ext, mount=mount,
+    # The live job always skips frames too small for the chain (it cannot stop the stream for one).
+    opts = InputOptions.from_args(args, need_path=False)
+    return StreamConfig(method=args.method, chain=opts.chain.replace(drop_sparse_frames=True),
+                        extraction=opts.extraction() or ExtractionConfig(), mount=opts.mount or Mounting(),
                         background_s=args.background_s, window_frames=args.window_frames,
                         min_frames=min(4, args.window_frames))
 
@@ -124,7 +119,7 @@ def _from_file(args, cfg) -> int:
     (``live.stream.write_lvx_frames``), its frames written to DIR/frames/ as live lays them out."""
     from ..live.receiver import FRAMES_DIR
     from ..live.stream import write_lvx_frames
-    from ._common import check_input_file
+    from .inputs import check_input_file
 
     path = check_input_file(args.from_file)
     out = os.fspath(args.output)

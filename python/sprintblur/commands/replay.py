@@ -40,7 +40,7 @@ def run(args) -> int:
     import socket
 
     from ..livox_sdk.sensor import SensorEmulator, pace
-    from ._common import check_input_file
+    from .inputs import check_input_file
     from .live import parse_hostport
 
     path = check_input_file(args.input)

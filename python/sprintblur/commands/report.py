@@ -15,7 +15,7 @@ def register(sub) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="examples:\n  sprintblur report sprint.lvx -o report/\n"
                "  sprintblur report sprint.lvx -o report/ --frames 10,50,90 --overwrite")
-    from ._common import add_input_options
+    from .inputs import add_input_options
 
     add_input_options(p)
     p.add_argument("-o", "--output", required=True, help="report folder")
@@ -39,13 +39,14 @@ def parse_frames(text):
 
 def run(args) -> int:
     from ..report import write_report
-    from ._common import load_and_run, sprint_analysis
-
     from ..io.atomic import check_output_folder
+    from ._common import load_and_run, sprint_analysis
+    from .inputs import InputOptions
 
     frames = parse_frames(args.frames)
+    opts = InputOptions.from_args(args)
     check_output_folder(args.output, args.overwrite, [args.input])
-    job = load_and_run(args, list(METHODS))
+    job = load_and_run(opts, list(METHODS))
     sprint, note = sprint_analysis(job.points, job.times)
     out = write_report(args.output, job.results, show_frames=frames, notes=job.notes + [note],
                        overwrite=args.overwrite, protect=[args.input], sprint=sprint)

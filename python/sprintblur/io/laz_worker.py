@@ -24,7 +24,6 @@ import threading
 
 import numpy as np
 
-from .limits import Limits
 from .recording import OPTIONAL_FIELDS, PointRecording
 
 _HEADER_MAX = 1 << 20              # bytes of JSON in one frame (a reply's metadata is a few hundred)
@@ -55,35 +54,35 @@ def _read_exact(f, n: int, what: str, *, first=False) -> bytes:
     if len(data) < n:
         if first and not data:
             raise EOFError
-        raise _Truncated(f"the {what} ends after {len(data)} of {n} bytes")
+        raise Truncated(f"the {what} ends after {len(data)} of {n} bytes")
     return data
 
 
-class _Malformed(Exception):
+class Malformed(Exception):
     """A frame that does not follow the framing; turned into a ValueError naming the file."""
 
 
-class _Truncated(_Malformed):
+class Truncated(Malformed):
     """A frame cut short: a worker killed while writing, or one that stopped in the middle."""
 
 
-def _read_header(f) -> dict:
+def read_header(f) -> dict:
     """The JSON header of the next frame; EOFError when the stream ends before it."""
     (n,) = struct.unpack("<I", _read_exact(f, 4, "frame length", first=True))
     if n > _HEADER_MAX:
-        raise _Malformed(f"a header of {n:,} bytes, beyond {_HEADER_MAX:,}")
+        raise Malformed(f"a header of {n:,} bytes, beyond {_HEADER_MAX:,}")
     try:
         header = json.loads(_read_exact(f, n, "header").decode("utf-8"))
     except (ValueError, RecursionError) as e:   # JSONDecodeError, UnicodeDecodeError, nesting
-        raise _Malformed(f"the header is not JSON ({type(e).__name__})") from None
+        raise Malformed(f"the header is not JSON ({type(e).__name__})") from None
     if not isinstance(header, dict):
-        raise _Malformed(f"the header is a JSON {type(header).__name__}, not an object")
+        raise Malformed(f"the header is a JSON {type(header).__name__}, not an object")
     return header
 
 
 def _count(value, what: str) -> int:
     if type(value) is not int or value < 0:
-        raise _Malformed(f"{what} is {_shown(value)}, not a count")
+        raise Malformed(f"{what} is {_shown(value)}, not a count")
     return value
 
 
@@ -95,39 +94,39 @@ def _shown(value) -> str:
 def _read_array(f, entry, rows: int, part: str, name: str) -> np.ndarray:
     dtype = entry.get("dtype")
     if not isinstance(dtype, str) or dtype not in _DTYPES:
-        raise _Malformed(f"{part} {name!r} has dtype {_shown(dtype)}, not one of {', '.join(sorted(_DTYPES))}")
+        raise Malformed(f"{part} {name!r} has dtype {_shown(dtype)}, not one of {', '.join(sorted(_DTYPES))}")
     shape = entry.get("shape")
     want = [rows, 3] if (part, name) == ("column", "points") else [rows]
     if not isinstance(shape, list) or [_count(s, f"a dimension of {part} {name!r}") for s in shape] != want:
-        raise _Malformed(f"{part} {name!r} has shape {_shown(shape)}, expected {want}")
+        raise Malformed(f"{part} {name!r} has shape {_shown(shape)}, expected {want}")
     a = np.empty(want, np.dtype(dtype))
     view, got = memoryview(a.reshape(-1).view(np.uint8)), 0
     while got < len(view):
         k = f.readinto(view[got:])
         if not k:
-            raise _Truncated(f"the data of {part} {name!r} ends after {got} of {len(view)} bytes")
+            raise Truncated(f"the data of {part} {name!r} ends after {got} of {len(view)} bytes")
         got += k
     return a
 
 
-def _read_reply(f, max_rows: int):
+def read_reply(f, max_rows: int):
     """(kind, value, panicked) from the worker: value a PointRecording ("ok", "chunk"), an exception
     to raise ("error") or None. Raises EOFError when the worker closed the stream before a reply,
-    _Malformed when a reply breaks the framing or holds more than ``max_rows`` points."""
-    header = _read_header(f)
+    Malformed when a reply breaks the framing or holds more than ``max_rows`` points."""
+    header = read_header(f)
     kind, panicked = header.get("kind"), header.get("panicked")
     if not isinstance(kind, str) or kind not in _REPLY_KINDS:
-        raise _Malformed(f"unknown reply kind {_shown(kind)}")
+        raise Malformed(f"unknown reply kind {_shown(kind)}")
     if type(panicked) is not bool:
-        raise _Malformed(f"'panicked' is {_shown(panicked)}, not true or false")
+        raise Malformed(f"'panicked' is {_shown(panicked)}, not true or false")
     arrays = header.get("arrays", [])
     if kind not in ("ok", "chunk") and arrays:
-        raise _Malformed(f"arrays in a reply of kind {kind!r}")
+        raise Malformed(f"arrays in a reply of kind {kind!r}")
     if kind == "error":
         err = header.get("error")
         if not isinstance(err, dict) or not isinstance(err.get("message"), str) or \
                 not isinstance(err.get("type"), str) or err["type"] not in _EXCEPTIONS:
-            raise _Malformed(f"an error reply without a known exception type and a message: {_shown(err)}")
+            raise Malformed(f"an error reply without a known exception type and a message: {_shown(err)}")
         return kind, _EXCEPTIONS[err["type"]](err["message"]), panicked
     if kind not in ("ok", "chunk"):
         return kind, None, panicked
@@ -137,37 +136,37 @@ def _read_reply(f, max_rows: int):
 def _read_recording(f, header, arrays, max_rows) -> PointRecording:
     rows = _count(header.get("rows"), "the point count")
     if rows > max_rows:
-        raise _Malformed(f"{rows:,} points, more than the {max_rows:,} asked for")
+        raise Malformed(f"{rows:,} points, more than the {max_rows:,} asked for")
     meta, device, order = header.get("metadata"), header.get("device"), header.get("metadata_keys")
     if not isinstance(meta, dict) or not isinstance(device, dict):
-        raise _Malformed("a recording without metadata and device objects")
+        raise Malformed("a recording without metadata and device objects")
     if not isinstance(arrays, list) or len(arrays) > _ARRAYS_MAX:
-        raise _Malformed(f"the array list is {_shown(arrays)}")
+        raise Malformed(f"the array list is {_shown(arrays)}")
     columns, meta_arrays = {}, {}
     for entry in arrays:
         if not isinstance(entry, dict) or entry.get("part") not in ("column", "metadata") or \
                 not isinstance(entry.get("name"), str):
-            raise _Malformed(f"an array entry {_shown(entry)} without a part (column or metadata) and a name")
+            raise Malformed(f"an array entry {_shown(entry)} without a part (column or metadata) and a name")
         part, name = entry["part"], entry["name"]
         into = columns if part == "column" else meta_arrays
         if part == "column" and name not in _COLUMNS:
-            raise _Malformed(f"unknown column {name!r}")
+            raise Malformed(f"unknown column {name!r}")
         if name in into or (part == "metadata" and name in meta):
-            raise _Malformed(f"{part} {name!r} sent twice")
+            raise Malformed(f"{part} {name!r} sent twice")
         into[name] = _read_array(f, entry, rows, part, name)
     if "points" not in columns or "times" not in columns:
-        raise _Malformed("a recording without points and times")
+        raise Malformed("a recording without points and times")
     if not isinstance(order, list) or not all(isinstance(k, str) for k in order) or \
             len(order) != len(meta) + len(meta_arrays) or set(order) != set(meta) | set(meta_arrays):
-        raise _Malformed("the metadata keys do not match the metadata sent")
+        raise Malformed("the metadata keys do not match the metadata sent")
     metadata = {k: meta_arrays[k] if k in meta_arrays else meta[k] for k in order}
     try:
         return PointRecording(**columns, device=device, metadata=metadata)
     except (ValueError, TypeError) as e:   # pragma: no cover - the shapes and dtypes are checked above
-        raise _Malformed(f"not a recording ({e})") from None
+        raise Malformed(f"not a recording ({e})") from None
 
 
-def _write_reply(f, kind, value, panicked):
+def write_reply(f, kind, value, panicked):
     header = {"kind": kind, "panicked": bool(panicked)}
     arrays = []
     if kind == "error":
@@ -193,7 +192,7 @@ def _write_reply(f, kind, value, panicked):
 class Worker:
     """A child process decoding LAZ files on request (see above); idle ones are kept for reuse."""
 
-    COMMAND = ("-c", "from sprintblur.io.laz_worker import worker_main; worker_main()")
+    COMMAND = ("-c", "from sprintblur.io.laz_worker_main import worker_main; worker_main()")
     _idle: list = []
     _lock = threading.Lock()
 
@@ -232,10 +231,10 @@ class Worker:
     def _ask(self, path, request, max_rows=0):
         try:
             _write_frame(self.proc.stdin, request)
-            reply = _read_reply(self.proc.stdout, max_rows)
-        except _Malformed as e:
+            reply = read_reply(self.proc.stdout, max_rows)
+        except Malformed as e:
             self._retire()
-            if not (isinstance(e, _Truncated) and self.proc.returncode):   # else it died while writing
+            if not (isinstance(e, Truncated) and self.proc.returncode):   # else it died while writing
                 raise ValueError(f"{path}: cannot read LAZ (the LAZ worker sent a malformed reply: {e})") from None
             self._crashed(path)
         except (EOFError, OSError, ValueError):
@@ -298,44 +297,3 @@ class Worker:
                 with contextlib.suppress(ValueError):
                     w._ask(path, {"op": "drop"})
                     w._give_back()
-
-
-def worker_main():
-    """The worker's loop: requests on the protocol stream, one reply each; leaves at the end of the
-    stream or at a request it cannot read."""
-    from . import las
-
-    # The protocol has stdin and stdout to itself: whatever else writes to fd 1 goes to stderr.
-    rfile = os.fdopen(os.dup(0), "rb")
-    wfile = os.fdopen(os.dup(1), "wb")
-    os.dup2(2, 1)
-    laspy = las._laspy()
-    chunks = None
-    while True:
-        try:
-            request = _read_header(rfile)
-            op = request["op"]
-            if op in ("read", "iter"):
-                path, limits = request["path"], Limits(**request["limits"])
-        except (EOFError, _Malformed, KeyError, TypeError, ValueError):
-            return
-        try:
-            if op == "read":
-                reply = ("ok", las.read_here(laspy, path, request["max_points"], limits))
-            elif op == "iter":
-                chunks = las.iter_here(laspy, path, request["chunk_points"], limits)
-                reply = ("chunk", next(chunks))
-            elif op == "next":
-                reply = ("chunk", next(chunks))
-            elif op == "drop":
-                chunks, reply = None, ("dropped", None)
-            else:
-                return
-        except StopIteration:
-            chunks, reply = None, ("end", None)
-        except Exception as e:   # noqa: BLE001 - sent back and raised there
-            chunks, reply = None, ("error", e)
-        try:
-            _write_reply(wfile, *reply, las.panicked())
-        except (TypeError, ValueError) as e:   # something in the reply the framing cannot carry
-            _write_reply(wfile, "error", RuntimeError(f"the LAZ worker cannot send its reply: {e}"), las.panicked())
