@@ -23,6 +23,9 @@ def default_rec():
 @pytest.fixture(scope="session")
 def modelnet5_test():
     """The five-class ModelNet test split."""
+    if not MODELNET5.is_dir():
+        pytest.skip(f"the ModelNet data is not at {MODELNET5} (set SPRINTBLUR_MODELNET)")
+    pytest.importorskip("torch", reason="the recognition tests need PyTorch (the recognition extra)")
     from sprintblur.recognition import data
 
     return data.load_split(MODELNET5, "test")
@@ -31,6 +34,7 @@ def modelnet5_test():
 @pytest.fixture(scope="session")
 def paper_model():
     """The shipped five-class PointNet++ and its classes."""
+    pytest.importorskip("torch", reason="the recognition tests need PyTorch (the recognition extra)")
     from sprintblur.recognition.evaluate import load_model
 
     return load_model()

@@ -5,6 +5,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+pytest.importorskip("torch", reason="the recognition tests need PyTorch (the recognition extra)")
+
 import sprintblur.recognition as recognition
 from sprintblur.recognition import measures
 from sprintblur.recognition.instruments import INSTRUMENTS, load_instrument
@@ -15,6 +17,8 @@ DATA40 = Path(os.environ.get("SPRINTBLUR_MODELNET40", REPO.parent / "shared" / "
 
 def _person(i=1):
     """The i-th ModelNet person test shape at 1.75 m, feet on the ground, in track axes."""
+    if not DATA40.is_dir():
+        pytest.skip(f"the 40-class ModelNet data is not at {DATA40} (set SPRINTBLUR_MODELNET40)")
     files = sorted((DATA40 / "person" / "test").glob("*.npy"))
     shape = np.load(files[i - 1]).astype(np.float64)
     return measures._metric_person(shape)

@@ -8,7 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
+
+torch = pytest.importorskip("torch", reason="the recognition tests need PyTorch (the recognition extra)")
 
 from sprintblur import _core
 from sprintblur.recognition import data as rdata

@@ -6,7 +6,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
+
+torch = pytest.importorskip("torch", reason="the recognition tests need PyTorch (the recognition extra)")
 
 from sprintblur.recognition import data as rdata
 from sprintblur.recognition import evaluate as ev

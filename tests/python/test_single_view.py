@@ -2,6 +2,8 @@
 import numpy as np
 import pytest
 
+pytest.importorskip("torch", reason="the recognition tests need PyTorch (the recognition extra)")
+
 from sprintblur.recognition.views import (ViewConfig, hidden_point_removal, rotation_z, sample_to,
                                           single_view, view_batch)
 

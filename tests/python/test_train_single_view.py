@@ -6,13 +6,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
+
+torch = pytest.importorskip("torch", reason="the recognition tests need PyTorch (the recognition extra)")
 
 from sprintblur.recognition import data as rdata
 from sprintblur.recognition.train import TrainConfig, export_weights, fixed_views, split_validation, train
 
 REPO = Path(__file__).resolve().parents[2]
 DATA40 = Path(os.environ.get("SPRINTBLUR_MODELNET40", REPO.parent / "shared" / "data" / "modelnet40"))
+if not DATA40.is_dir():
+    pytest.skip(f"the 40-class ModelNet data is not at {DATA40} (set SPRINTBLUR_MODELNET40)", allow_module_level=True)
 
 
 def _cfg(out, **kw):

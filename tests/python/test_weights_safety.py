@@ -13,7 +13,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
+
+torch = pytest.importorskip("torch", reason="the recognition tests need PyTorch (the recognition extra)")
 
 from sprintblur.cli import main
 from sprintblur.recognition import evaluate as ev
