@@ -28,7 +28,7 @@ import numpy as np
 
 from . import _core
 from ._validation import TIME_LIMIT
-from .motion import sprint_distance
+from .sprint_model import distance as sprint_distance
 
 TRACK_FORMS = ("sprint", "local")
 MIN_SPRINT_SPEED = 0.5   # m/s: a slower mean advance along x is not fitted with the sprint model

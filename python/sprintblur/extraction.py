@@ -19,6 +19,7 @@ import numpy as np
 
 from . import _core
 from ._validation import as_points, as_times
+from .background import cell_keys
 from .frames import Frame, TimeSummary, frame_numbers, split_checked
 
 
@@ -316,3 +317,31 @@ def precision_recall(predicted_mask, true_mask) -> tuple[float, float]:
     precision = tp / max(np.count_nonzero(p), 1)
     recall = tp / max(np.count_nonzero(g), 1)
     return precision, recall
+
+
+CELL_FRACTION = 5       # cells of the foreground for clustering: the tolerance / 5
+
+
+def cell_clusters(points, tolerance, min_size):
+    """Euclidean cluster labels as ``_core.euclidean_clusters`` gives them (0 = most points, ties by
+    the first point; -1 below ``min_size`` points), the clustering run over the occupied cells of
+    side ``tolerance / CELL_FRACTION``, one point of each standing for it: a runner close to the
+    sensor puts thousands of points a frame in a few hundred cells. Points of one cell lie within
+    0.35 tolerance of each other and two cells join only through two real points within the
+    tolerance, so no cluster is merged that the points would keep apart; two cells whose points
+    come within the tolerance only away from their standing points stay apart (a thin bridge)."""
+    pts = np.asarray(points, dtype=np.float64)
+    if len(pts) == 0:
+        return np.zeros(0, np.int32)
+    keys, _ = cell_keys(pts, tolerance / CELL_FRACTION)
+    _, first, inv = np.unique(keys, return_index=True, return_inverse=True)
+    rep = _core.euclidean_clusters(pts[first], tolerance, 1)[inv.reshape(-1)]
+    n = int(rep.max()) + 1
+    counts = np.bincount(rep, minlength=n)
+    first_pt = np.full(n, len(pts))
+    np.minimum.at(first_pt, rep, np.arange(len(pts)))
+    order = np.lexsort((first_pt, -counts))            # most points first, then the first point
+    label = np.full(n, -1, np.int32)
+    kept = order[counts[order] >= max(int(min_size), 1)]
+    label[kept] = np.arange(kept.size, dtype=np.int32)
+    return label[rep]

@@ -7,12 +7,18 @@ centroid between consecutive frames. Two curve forms are offered:
   displacement over one frame of length D centred on t is x(t + D/2) - x(t - D/2) with
   x(t) = v_max (t' - tau (1 - exp(-t' / tau))), t' = max(t - t_s, 0);
 * ``"polynomial"``: a least-squares polynomial in t.
+
+The model's formulas are ``sprint_model``'s. Two fitters of the sprint curve: from a cold start
+(``fit_displacement_curve``, the file path's, over the whole recording) and from the last window's
+parameters (``fit_sprint_curve``, the live job's, over its moving window).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from . import sprint_model
 
 
 def centroid_track(frames) -> np.ndarray:
@@ -61,10 +67,7 @@ def frame_displacement(centroids, t_ref) -> Displacement:
     return Displacement(0.5 * (t[1:] + t[:-1]), np.diff(c, axis=0))
 
 
-def sprint_distance(t, v_max, tau, t_start):
-    """Distance run by time t under v(t) = v_max (1 - exp(-(t - t_start)/tau))."""
-    s = np.maximum(np.asarray(t, dtype=np.float64) - t_start, 0.0)
-    return v_max * (s - tau * (-np.expm1(-s / tau)))
+sprint_distance = sprint_model.distance      # the name this module's callers know
 
 
 @dataclass(frozen=True)
@@ -81,9 +84,7 @@ class DisplacementCurve:
         t = np.asarray(t, dtype=np.float64)
         if self.form == "sprint":
             p = self.params
-            half = 0.5 * self.frame_duration
-            return (sprint_distance(t + half, p["v_max"], p["tau"], p["t_start"])
-                    - sprint_distance(t - half, p["v_max"], p["tau"], p["t_start"]))
+            return sprint_model.frame_displacement(t, self.frame_duration, p["v_max"], p["tau"], p["t_start"])
         # Outside the fitted range a polynomial runs away: hold its end values instead.
         tc = np.clip(t, *self.t_range)
         return np.polynomial.Polynomial(self.params["coef"])(tc)
@@ -111,8 +112,7 @@ def fit_displacement_curve(t, displacement, form: str = "sprint", frame_duration
         raise ValueError(f"the sprint curve has 3 parameters and needs at least 3 samples, got {t.size}")
 
     def model(tt, v_max, tau, t_start):
-        half = 0.5 * frame_duration
-        return sprint_distance(tt + half, v_max, tau, t_start) - sprint_distance(tt - half, v_max, tau, t_start)
+        return sprint_model.frame_displacement(tt, frame_duration, v_max, tau, t_start)
 
     # Start from the top speed seen and a typical sprinter's tau (field notes: 1.0-1.4 s).
     top = float(np.percentile(d, 95)) / frame_duration
@@ -137,3 +137,77 @@ def radius_per_frame(curve: DisplacementCurve, t_ref, r_scale: float = 1.0, r_mi
     """r_t of every frame: the fitted displacement at its reference time, scaled and floored."""
     r = r_scale * curve(np.asarray(t_ref, dtype=np.float64))
     return np.maximum(r, r_min)
+
+
+def _refine(t, d, frame_duration, p, lower, upper, max_iter=60):
+    """Levenberg-Marquardt steps kept inside the bounds, from ``p``; None where it does not settle."""
+    r, jac = sprint_model.frame_displacement_jacobian(t, frame_duration, *p)
+    r = r - d
+    cost, lam = float(r @ r), 1e-3
+    for _ in range(max_iter):
+        a, g = jac.T @ jac, jac.T @ r
+        while True:
+            # A parameter on a bound that the gradient pushes outwards stays there (active set).
+            free = ~(((p <= lower) & (g > 0)) | ((p >= upper) & (g < 0)))
+            step = np.zeros(3)
+            af = a[np.ix_(free, free)]
+            try:
+                step[free] = np.linalg.solve(af + lam * np.diag(np.diag(af) + 1e-12), -g[free])
+            except np.linalg.LinAlgError:
+                return None
+            pn = np.clip(p + step, lower, upper)
+            rn, jn = sprint_model.frame_displacement_jacobian(t, frame_duration, *pn)
+            rn = rn - d
+            cn = float(rn @ rn)
+            if np.isfinite(cn) and cn <= cost:
+                break
+            lam *= 10.0
+            if lam > 1e10:                   # no step lowers the cost: a minimum
+                return p
+        # least_squares' default tolerances (ftol, xtol 1e-8)
+        done = cost - cn < 1e-8 * cost or np.linalg.norm(pn - p) < 1e-8 * (1e-8 + np.linalg.norm(p))
+        p, r, jac, cost, lam = pn, rn, jn, cn, max(lam * 0.3, 1e-12)
+        if done:
+            return p
+    return None
+
+
+def fit_sprint_curve(t, d, frame_duration, start=None) -> DisplacementCurve:
+    """The sprint displacement curve of ``fit_displacement_curve`` (the same model, bounds
+    and start guess), fitted with the model's analytic Jacobian and, given ``start`` (the last
+    window's parameters), started from there: a window moved on by one frame converges in a few
+    steps. Raises ValueError where it cannot be fitted."""
+    from scipy.optimize import least_squares  # here: SciPy's optimiser costs ~1 s to import
+
+    t = np.asarray(t, dtype=np.float64)
+    d = np.asarray(d, dtype=np.float64)
+    ok = np.isfinite(t) & np.isfinite(d)
+    t, d = t[ok], d[ok]
+    if t.size < 3:
+        raise ValueError(f"the sprint curve has 3 parameters and needs at least 3 samples, got {t.size}")
+    top = float(np.percentile(d, 95)) / frame_duration
+    span = float(t.max() - t.min())
+    lower = np.array([0.0, 0.05, float(t.min()) - max(span, 1.0)])
+    upper = np.array([max(4.0 * top, 1.0), 20.0, float(t.max())])
+    cold = np.array([max(top, 0.1), 1.2, float(t.min()) - 0.05])
+    x = None
+    if start is not None:
+        x = _refine(t, d, frame_duration, np.clip(np.asarray(start, float), lower, upper), lower, upper)
+        if x is not None and (((x[:2] <= lower[:2]) | (x[:2] >= upper[:2])).any() or x[2] >= upper[2]):
+            # v_max or tau on a bound (t_start at its lower one is a runner long under way): the
+            # cost may have another minimum, the cold guess must reach the same one.
+            y = _refine(t, d, frame_duration, np.clip(cold, lower, upper), lower, upper)
+            if y is None or np.abs(y - x).max() > 1e-6 * (1 + np.abs(x).max()):
+                x = None
+    if x is None:
+        res = least_squares(lambda p: sprint_model.frame_displacement_jacobian(t, frame_duration, *p)[0] - d,
+                            np.clip(cold, lower + 1e-9, upper - 1e-9),
+                            jac=lambda p: sprint_model.frame_displacement_jacobian(t, frame_duration, *p)[1], bounds=(lower, upper),
+                            method="trf", max_nfev=2000)
+        if not res.success:
+            raise ValueError("the sprint curve did not fit the displacement samples")
+        x = res.x
+    v, tau, ts = (float(a) for a in x)
+    resid = d - sprint_model.frame_displacement_jacobian(t, frame_duration, v, tau, ts)[0]
+    return DisplacementCurve("sprint", {"v_max": v, "tau": tau, "t_start": ts}, frame_duration,
+                             float(np.sqrt(np.mean(resid ** 2))), (float(t.min()), float(t.max())))

@@ -219,7 +219,7 @@ def test_correct_streaming_refuses_what_is_not_lvx_v1(tmp_path):
 
 
 def test_background_learnt_window_by_window_equals_all_at_once():
-    from sprintblur.live.stream import BackgroundModel, OccupancyLearner
+    from sprintblur.background import BackgroundModel, OccupancyLearner
 
     rng = np.random.default_rng(3)
     n = 6000
@@ -247,7 +247,8 @@ def test_background_learnt_window_by_window_equals_all_at_once():
 def test_sprint_curve_from_the_last_window_fits_as_the_batch_fit():
     import warnings
 
-    from sprintblur.live.stream import _sprint_terms, fit_sprint_curve
+    from sprintblur.motion import fit_sprint_curve
+    from sprintblur.sprint_model import frame_displacement_jacobian as _sprint_terms
     from sprintblur.motion import fit_displacement_curve
 
     rng = np.random.default_rng(5)
@@ -268,7 +269,7 @@ def test_sprint_curve_from_the_last_window_fits_as_the_batch_fit():
 
 def test_cell_clusters_never_merge_what_the_points_keep_apart():
     from sprintblur import _core
-    from sprintblur.live.stream import cell_clusters
+    from sprintblur.extraction import cell_clusters
 
     rng = np.random.default_rng(11)
     body = rng.normal([0, 0, 1], [0.15, 0.1, 0.4], (3000, 3))            # dense: many points a cell
@@ -289,7 +290,7 @@ def test_cell_clusters_never_merge_what_the_points_keep_apart():
 
 
 def test_background_cell_table_dense_and_searched_agree():
-    from sprintblur.live.stream import _CellTable, _cells, _pack
+    from sprintblur.background import _CellTable, _cells, _pack
 
     rng = np.random.default_rng(2)
     pts = rng.uniform(-3, 3, (4000, 3))

@@ -36,20 +36,18 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from .. import _core, extraction, filters
+from .. import extraction, filters
+from ..background import BackgroundModel, OccupancyLearner
 from ..config import METHODS, ChainConfig
 from ..extraction import ExtractionConfig
 from ..frames import Frame
 from ..head import head_track, lateral_vertical_thresholds
-from ..motion import (DisplacementCurve, centroid_track, fit_displacement_curve, frame_displacement,
-                      radius_per_frame)
+from ..motion import centroid_track, fit_displacement_curve, fit_sprint_curve, frame_displacement, radius_per_frame
 from ..mounting import Mounting
 from ..pipeline import DESKEW_METHODS, process_frames
 
 RESTART_BACK_NS = 1_000_000_000
 RESTART_GAP_NS = 5_000_000_000
-_KEY_BITS = 21
-_KEY_OFF = 1 << (_KEY_BITS - 1)
 
 
 @dataclass(frozen=True)
@@ -107,299 +105,6 @@ class StreamFrame:
     def __array__(self, dtype=None, copy=None):
         """The corrected points (so ``io.writers.write_frames`` takes a StreamFrame as a frame)."""
         return np.asarray(self.points, dtype=dtype)
-
-
-def _cells(points: np.ndarray, size: float):
-    """(N, 3) int64 cells (offset by _KEY_OFF, so >= 1) and whether each fits in the key."""
-    cells = np.floor(points / size)
-    ok = (np.abs(cells) < _KEY_OFF - 1).all(axis=1)
-    return np.where(ok[:, None], cells, 0).astype(np.int64) + _KEY_OFF, ok
-
-
-def _pack(c):
-    return (c[:, 0] << (2 * _KEY_BITS)) | (c[:, 1] << _KEY_BITS) | c[:, 2]
-
-
-def _keys(points: np.ndarray, size: float):
-    c, ok = _cells(points, size)
-    return _pack(c), ok
-
-
-def _contains(sorted_keys, keys):
-    if sorted_keys.size == 0:
-        return np.zeros(keys.shape, bool)
-    pos = np.clip(np.searchsorted(sorted_keys, keys), 0, sorted_keys.size - 1)
-    return sorted_keys[pos] == keys
-
-
-def _sprint_terms(t, frame_duration, v_max, tau, t_start):
-    """Displacement per frame of the sprint model at t and its Jacobian (v_max, tau, t_start)."""
-    half = 0.5 * frame_duration
-    out = np.zeros(t.shape)
-    jac = np.zeros(t.shape + (3,))
-    for sign, tt in ((1.0, t + half), (-1.0, t - half)):
-        s = np.maximum(tt - t_start, 0.0)
-        e = np.exp(-s / tau)
-        one = -np.expm1(-s / tau)                     # 1 - e, exact near 0
-        dist = s - tau * one
-        out += sign * v_max * dist
-        jac[:, 0] += sign * dist
-        jac[:, 1] += sign * -v_max * (one - (s / tau) * e)
-        jac[:, 2] += sign * np.where(s > 0, -v_max * one, 0.0)
-    return out, jac
-
-
-def _refine(t, d, frame_duration, p, lower, upper, max_iter=60):
-    """Levenberg-Marquardt steps kept inside the bounds, from ``p``; None where it does not settle."""
-    r, jac = _sprint_terms(t, frame_duration, *p)
-    r = r - d
-    cost, lam = float(r @ r), 1e-3
-    for _ in range(max_iter):
-        a, g = jac.T @ jac, jac.T @ r
-        while True:
-            # A parameter on a bound that the gradient pushes outwards stays there (active set).
-            free = ~(((p <= lower) & (g > 0)) | ((p >= upper) & (g < 0)))
-            step = np.zeros(3)
-            af = a[np.ix_(free, free)]
-            try:
-                step[free] = np.linalg.solve(af + lam * np.diag(np.diag(af) + 1e-12), -g[free])
-            except np.linalg.LinAlgError:
-                return None
-            pn = np.clip(p + step, lower, upper)
-            rn, jn = _sprint_terms(t, frame_duration, *pn)
-            rn = rn - d
-            cn = float(rn @ rn)
-            if np.isfinite(cn) and cn <= cost:
-                break
-            lam *= 10.0
-            if lam > 1e10:                   # no step lowers the cost: a minimum
-                return p
-        # least_squares' default tolerances (ftol, xtol 1e-8)
-        done = cost - cn < 1e-8 * cost or np.linalg.norm(pn - p) < 1e-8 * (1e-8 + np.linalg.norm(p))
-        p, r, jac, cost, lam = pn, rn, jn, cn, max(lam * 0.3, 1e-12)
-        if done:
-            return p
-    return None
-
-
-def fit_sprint_curve(t, d, frame_duration, start=None) -> DisplacementCurve:
-    """The sprint displacement curve of ``motion.fit_displacement_curve`` (the same model, bounds
-    and start guess), fitted with the model's analytic Jacobian and, given ``start`` (the last
-    window's parameters), started from there: a window moved on by one frame converges in a few
-    steps. Raises ValueError where it cannot be fitted."""
-    from scipy.optimize import least_squares  # here: SciPy's optimiser costs ~1 s to import
-
-    t = np.asarray(t, dtype=np.float64)
-    d = np.asarray(d, dtype=np.float64)
-    ok = np.isfinite(t) & np.isfinite(d)
-    t, d = t[ok], d[ok]
-    if t.size < 3:
-        raise ValueError(f"the sprint curve has 3 parameters and needs at least 3 samples, got {t.size}")
-    top = float(np.percentile(d, 95)) / frame_duration
-    span = float(t.max() - t.min())
-    lower = np.array([0.0, 0.05, float(t.min()) - max(span, 1.0)])
-    upper = np.array([max(4.0 * top, 1.0), 20.0, float(t.max())])
-    cold = np.array([max(top, 0.1), 1.2, float(t.min()) - 0.05])
-    x = None
-    if start is not None:
-        x = _refine(t, d, frame_duration, np.clip(np.asarray(start, float), lower, upper), lower, upper)
-        if x is not None and (((x[:2] <= lower[:2]) | (x[:2] >= upper[:2])).any() or x[2] >= upper[2]):
-            # v_max or tau on a bound (t_start at its lower one is a runner long under way): the
-            # cost may have another minimum, the cold guess must reach the same one.
-            y = _refine(t, d, frame_duration, np.clip(cold, lower, upper), lower, upper)
-            if y is None or np.abs(y - x).max() > 1e-6 * (1 + np.abs(x).max()):
-                x = None
-    if x is None:
-        res = least_squares(lambda p: _sprint_terms(t, frame_duration, *p)[0] - d,
-                            np.clip(cold, lower + 1e-9, upper - 1e-9),
-                            jac=lambda p: _sprint_terms(t, frame_duration, *p)[1], bounds=(lower, upper),
-                            method="trf", max_nfev=2000)
-        if not res.success:
-            raise ValueError("the sprint curve did not fit the displacement samples")
-        x = res.x
-    v, tau, ts = (float(a) for a in x)
-    resid = d - _sprint_terms(t, frame_duration, v, tau, ts)[0]
-    return DisplacementCurve("sprint", {"v_max": v, "tau": tau, "t_start": ts}, frame_duration,
-                             float(np.sqrt(np.mean(resid ** 2))), (float(t.min()), float(t.max())))
-
-
-def _view_cells(p, angle, size):
-    """Cells of the sensor's view: ``angle`` (rad) of azimuth and elevation by ``size`` of range."""
-    rng = np.linalg.norm(p, axis=1)
-    az = np.arctan2(p[:, 1], p[:, 0])
-    el = np.arctan2(p[:, 2], np.hypot(p[:, 0], p[:, 1]))
-    cells = np.stack([np.floor(az / angle), np.floor(el / angle), np.floor(rng / size)], axis=1)
-    ok = (np.abs(cells) < _KEY_OFF - 1).all(axis=1)
-    return np.where(ok[:, None], cells, 0).astype(np.int64) + _KEY_OFF, ok
-
-
-def _view_keys(p, angle, size):
-    c, ok = _view_cells(p, angle, size)
-    return _pack(c), ok
-
-
-class _CellTable:
-    """Membership of cells in a sorted key set: a dense table over the set's bounding box (one
-    byte a cell, up to ``max_cells``), else a binary search. ``range_dilate``: a cell also counts
-    when its neighbour along the last axis (the range bin) is in the set."""
-
-    def __init__(self, keys, range_dilate=False, max_cells=1 << 26):
-        self.keys = np.asarray(keys, np.int64)
-        self.dilate = range_dilate
-        self.table = None
-        if self.keys.size == 0:
-            return
-        m = (1 << _KEY_BITS) - 1
-        c = np.stack([(self.keys >> (2 * _KEY_BITS)) & m, (self.keys >> _KEY_BITS) & m, self.keys & m], axis=1)
-        self.lo = c.min(axis=0) - (1 if range_dilate else 0)
-        self.dims = c.max(axis=0) + (1 if range_dilate else 0) - self.lo + 1
-        if int(np.prod(self.dims)) > max_cells:
-            return
-        t = np.zeros(tuple(self.dims.tolist()), bool)
-        i = c - self.lo
-        t[i[:, 0], i[:, 1], i[:, 2]] = True
-        if range_dilate:
-            d = t.copy()
-            d[:, :, 1:] |= t[:, :, :-1]
-            d[:, :, :-1] |= t[:, :, 1:]
-            t = d
-        self.table = t
-
-    def contains(self, cells, ok) -> np.ndarray:
-        if self.keys.size == 0:
-            return np.zeros(len(cells), bool)
-        if self.table is None:
-            keys = _pack(cells)
-            hit = _contains(self.keys, keys)
-            if self.dilate:
-                hit |= _contains(self.keys, keys - 1) | _contains(self.keys, keys + 1)
-            return ok & hit
-        i = cells - self.lo
-        inside = ok & ((i >= 0) & (i < self.dims)).all(axis=1)
-        out = np.zeros(len(cells), bool)
-        j = i[inside]
-        out[inside] = self.table[j[:, 0], j[:, 1], j[:, 2]]
-        return out
-
-
-class BackgroundModel:
-    """Static scene from occupancy over time windows, learnt once from the first seconds.
-
-    Two grids, a point being background when it falls in a static cell of either: voxels in track
-    axes (``voxel_size``: the ground and everything near) and, for the far scene where the scan is
-    sparse per voxel, cells of the sensor's view (``angle_deg`` of azimuth and elevation, by
-    ``voxel_size`` of range; a range bin either side counts too, for surfaces on a bin boundary).
-    ``static`` / ``static_view``: the sorted keys of the static cells (``OccupancyLearner``).
-    """
-
-    def __init__(self, static, static_view, voxel_size, angle_deg: float = 0.25):
-        self.voxel_size, self.angle = voxel_size, np.radians(angle_deg)
-        self.static = np.asarray(static, np.int64)
-        self.static_view = np.asarray(static_view, np.int64)
-        self._voxels = _CellTable(self.static)
-        self._views = _CellTable(self.static_view, range_dilate=True)
-
-    @classmethod
-    def learn(cls, points_track, points_sensor, times, voxel_size, window, static_fraction,
-              angle_deg: float = 0.25) -> "BackgroundModel":
-        """From all the points at once (windows of ``window`` s from t = 0)."""
-        learner = OccupancyLearner(voxel_size, window, static_fraction, angle_deg)
-        learner.add(points_track, points_sensor, times)
-        return learner.model()
-
-    def mask(self, points_track, points_sensor) -> np.ndarray:
-        cells, ok = _cells(points_track, self.voxel_size)
-        out = self._voxels.contains(cells, ok)
-        rest = np.flatnonzero(~out)                 # the view grid only for what the voxels left
-        if rest.size and self.static_view.size:
-            # A range bin either side counts too (surfaces on a bin boundary).
-            cells, ok = _view_cells(points_sensor[rest], self.angle, self.voxel_size)
-            out[rest[self._views.contains(cells, ok)]] = True
-        return out
-
-
-class OccupancyLearner:
-    """The background model's occupancy counted as the points arrive: the points of each time
-    window (``window`` s from t = 0) are reduced to the keys of the cells they occupy once the
-    window is past (``reduce_before``), so making the model at the end only merges key sets.
-    A cell is static when occupied in at least ``static_fraction`` of the windows holding points."""
-
-    def __init__(self, voxel_size, window, static_fraction, angle_deg: float = 0.25):
-        self.voxel_size, self.window, self.static_fraction = voxel_size, window, static_fraction
-        self.angle_deg, self.angle = angle_deg, np.radians(angle_deg)
-        self._raw: dict = {}             # window -> [(track, sensor)] not yet reduced
-        self._keys: dict = {}            # window -> [(track keys, view keys)], each unique
-
-    @property
-    def empty(self) -> bool:
-        return not self._raw and not self._keys
-
-    def add(self, points_track, points_sensor, t) -> None:
-        if len(t) == 0:
-            return
-        win = np.floor(np.asarray(t) / self.window).astype(np.int64)
-        if win[0] == win[-1] and (win == win[0]).all():
-            self._raw.setdefault(int(win[0]), []).append((points_track, points_sensor))
-            return
-        for w in np.unique(win).tolist():
-            sel = win == w
-            self._raw.setdefault(w, []).append((points_track[sel], points_sensor[sel]))
-
-    def reduce_before(self, t_done: float) -> None:
-        """Reduce the windows that end by ``t_done`` (later points for them are still taken)."""
-        for w in [w for w in self._raw if (w + 1) * self.window <= t_done]:
-            self._reduce(w)
-
-    def _reduce(self, w):
-        parts = self._raw.pop(w)
-        track = np.concatenate([a for a, _ in parts])
-        sensor = np.concatenate([b for _, b in parts])
-        k, ok = _keys(track, self.voxel_size)
-        v, vok = _view_keys(sensor, self.angle, self.voxel_size)
-        self._keys.setdefault(w, []).append((np.unique(k[ok]), np.unique(v[vok])))
-
-    def model(self) -> BackgroundModel:
-        for w in list(self._raw):
-            self._reduce(w)
-        n_win = len(self._keys)
-
-        def static(i):
-            if n_win == 0:
-                return np.zeros(0, np.int64)
-            per = [np.unique(np.concatenate([p[i] for p in parts])) if len(parts) > 1 else parts[0][i]
-                   for parts in self._keys.values()]
-            keys, counts = np.unique(np.concatenate(per), return_counts=True)
-            return keys[counts >= self.static_fraction * n_win]
-
-        return BackgroundModel(static(0), static(1), self.voxel_size, self.angle_deg)
-
-
-CELL_FRACTION = 5       # cells of the foreground for clustering: the tolerance / 5
-
-
-def cell_clusters(points, tolerance, min_size):
-    """Euclidean cluster labels as ``_core.euclidean_clusters`` gives them (0 = most points, ties by
-    the first point; -1 below ``min_size`` points), the clustering run over the occupied cells of
-    side ``tolerance / CELL_FRACTION``, one point of each standing for it: a runner close to the
-    sensor puts thousands of points a frame in a few hundred cells. Points of one cell lie within
-    0.35 tolerance of each other and two cells join only through two real points within the
-    tolerance, so no cluster is merged that the points would keep apart; two cells whose points
-    come within the tolerance only away from their standing points stay apart (a thin bridge)."""
-    pts = np.asarray(points, dtype=np.float64)
-    if len(pts) == 0:
-        return np.zeros(0, np.int32)
-    keys, _ = _keys(pts, tolerance / CELL_FRACTION)
-    _, first, inv = np.unique(keys, return_index=True, return_inverse=True)
-    rep = _core.euclidean_clusters(pts[first], tolerance, 1)[inv.reshape(-1)]
-    n = int(rep.max()) + 1
-    counts = np.bincount(rep, minlength=n)
-    first_pt = np.full(n, len(pts))
-    np.minimum.at(first_pt, rep, np.arange(len(pts)))
-    order = np.lexsort((first_pt, -counts))            # most points first, then the first point
-    label = np.full(n, -1, np.int32)
-    kept = order[counts[order] >= max(int(min_size), 1)]
-    label[kept] = np.arange(kept.size, dtype=np.int32)
-    return label[rep]
 
 
 class StreamJob:
@@ -608,7 +313,7 @@ class StreamJob:
         idx = np.flatnonzero(cand)
         if idx.size < e.min_points:
             return np.zeros(0, np.int64)
-        labels = cell_clusters(pts[idx], e.cluster_tolerance, e.min_cluster_points)
+        labels = extraction.cell_clusters(pts[idx], e.cluster_tolerance, e.min_cluster_points)
         chosen = idx[extraction.follow_runner(pts[idx], labels, self._history, t_ref, e)]
         if chosen.size < e.min_points:
             return np.zeros(0, np.int64)

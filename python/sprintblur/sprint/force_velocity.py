@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import sprint_model
+
 G = 9.80665            # standard gravity (m/s^2)
 R_DRY_AIR = 287.058    # specific gas constant of dry air (J/(kg K))
 CD = 0.9               # drag coefficient of a sprinter
@@ -65,8 +67,8 @@ def force_velocity(mss: float, tau: float, body_mass: float, stature: float, *, 
     k = 0.5 * rho * af * CD
     t_end = -tau * np.log(0.05)
     t = np.linspace(0.0, t_end, N_SAMPLES)
-    v = mss * -np.expm1(-t / tau)
-    a = (mss / tau) * np.exp(-t / tau)
+    v = sprint_model.velocity(t, mss, tau, 0.0)
+    a = sprint_model.acceleration(t, mss, tau, 0.0)
     f_h = m * a + k * (v - wind) ** 2
     slope, f0 = _line(v, f_h)
     v0 = -f0 / slope

@@ -14,39 +14,28 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 
+from .. import sprint_model
+
 # Two-sided 95 % normal quantile.
 _Z95 = 1.959963984540054
 
 
+# The model in this module's parameters (x0, t0 = onset, MSS, tau), by ``sprint_model``.
 def position(t, x0, t0, mss, tau):
-    u = np.maximum(np.asarray(t, dtype=float) - t0, 0.0)
-    return x0 + mss * (u + tau * np.expm1(-u / tau))
+    return x0 + sprint_model.distance(t, mss, tau, t0)
 
 
 def velocity(t, t0, mss, tau):
-    u = np.maximum(np.asarray(t, dtype=float) - t0, 0.0)
-    return -mss * np.expm1(-u / tau)
+    return sprint_model.velocity(t, mss, tau, t0)
 
 
 def acceleration(t, t0, mss, tau):
-    u = np.asarray(t, dtype=float) - t0
-    return np.where(u >= 0, (mss / tau) * np.exp(-np.maximum(u, 0.0) / tau), 0.0)
+    return sprint_model.acceleration(t, mss, tau, t0)
 
 
 def time_at_distance(d, mss, tau):
-    """Time after onset at which the model has covered distance ``d`` (Newton on a convex,
-    increasing function, started beyond the root)."""
-    d = np.asarray(d, dtype=float)
-    u = d / mss + tau       # x(u) < d here: x(u) = mss (u - tau) + mss tau exp(-u / tau) ... >= d - ...
-    u = np.maximum(u, 1e-6)
-    for _ in range(60):
-        f = mss * (u + tau * np.expm1(-u / tau)) - d
-        fp = -mss * np.expm1(-u / tau)
-        step = f / np.maximum(fp, 1e-12)
-        u = np.maximum(u - step, 1e-9)
-        if np.all(np.abs(step) < 1e-12):
-            break
-    return u
+    """Time after onset at which the model has covered distance ``d``."""
+    return sprint_model.time_at_distance(d, mss, tau)
 
 
 @dataclass
