@@ -1,8 +1,111 @@
 """The registry of what the chain can apply to a frame: one entry a method, read by the
-pipeline, the CLI, the tables and the report (a new method plugs in here)."""
+pipeline, the live job, the CLI, the tables and the report (a new method plugs in here).
+
+An entry's ``apply(w, idx)`` takes a ``MethodInput`` (frames, SOR masks, cleaned points,
+times, the motion estimate, the configuration) and the positions of the frames wanted, and returns
+a ``MethodOutput``: the file path asks for every frame, the live job for those of its
+window not yet emitted.
+"""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from .deskew import deskew_frames
+from .head import head_track, lateral_vertical_thresholds
+from .motion import centroid_track
+
+
+@dataclass
+class MethodInput:
+    """What a method's ``apply`` (``methods.Method``) works on: the frames as given (float64), their
+    SOR masks and cleaned points, per-point times (None where absent), reference times, the
+    motion estimate and the chain's configuration."""
+
+    frames: list
+    masks: list
+    cleaned: list
+    times: list
+    t_ref: np.ndarray
+    estimate: object             # a pipeline.MotionEstimate
+    config: object               # the ChainConfig
+
+
+@dataclass
+class MethodOutput:
+    frames: list                 # the output points of the frames asked for
+    kept: list                   # indices into each input frame
+    r_t: np.ndarray              # the parameters the method applied, for the frames asked for
+    y_t: np.ndarray
+    z_t: np.ndarray
+    timings: dict = field(default_factory=dict)
+
+
+def deskew_window(w: MethodInput):
+    """Deskew (``sprintblur.deskew``) of every frame of ``w``, SOR-cleaned, by its points' times."""
+    c = w.config
+    return deskew_frames(w.cleaned, [t[m] for t, m in zip(w.times, w.masks)], w.t_ref, form=c.deskew_track,
+                         window=c.deskew_window, degree=c.deskew_degree, limbs=c.deskew_limbs,
+                         flow_radius=c.deskew_flow_radius, flow_iterations=c.deskew_flow_iterations,
+                         flow_cell=c.deskew_flow_cell, threads=c.threads)
+
+
+def deskewed_parameters(desk, config):
+    """r_t, y_t, z_t of the proposed correction applied after compensation: r_t is what the
+    limbs still move in one frame (median residual speed times the frame's duration), never
+    below ``deskew_r_floor``; y_t, z_t come from the head track of the compensated frames."""
+    speed = np.array([float(np.median(np.linalg.norm(u, axis=1))) if len(u) else 0.0 for u in desk.residual])
+    r_t = np.maximum(config.r_scale * speed * config.frame_duration, config.deskew_r_floor)
+    cen = centroid_track(desk.frames)
+    head = head_track(desk.frames, cen, config.head_min_height, config.head_radius)
+    y_t, z_t = lateral_vertical_thresholds(head, config.smoothing_window, config.threshold_floor)
+    return r_t, y_t, z_t
+
+
+def _output(frames, kept, w, idx, r_t=None, y_t=None, z_t=None, timings=None):
+    e = w.estimate
+    return MethodOutput(frames, kept, (e.r_t if r_t is None else r_t)[idx], (e.y_t if y_t is None else y_t)[idx],
+                        (e.z_t if z_t is None else z_t)[idx], timings or {})
+
+
+def _original(w, idx):
+    return _output([w.frames[i] for i in idx], [np.arange(w.frames[i].shape[0]) for i in idx], w, idx)
+
+
+def _sor_only(w, idx):
+    return _output([w.cleaned[i] for i in idx], [np.flatnonzero(w.masks[i]) for i in idx], w, idx)
+
+
+def _corrected(w, idx, limited: bool):
+    """The centroid inside the sphere r_t (the previous method), limited by y_t, z_t (proposed)."""
+    from . import filters
+
+    e = w.estimate
+    inf = np.full(len(idx), np.inf)
+    y_t, z_t = (e.y_t[idx], e.z_t[idx]) if limited else (inf, inf)
+    out = filters.correct_frames([w.cleaned[i] for i in idx], e.r_t[idx], y_t, z_t, threads=w.config.threads)
+    return _output(out, [np.flatnonzero(w.masks[i]) for i in idx], w, idx)
+
+
+def _deskewed(w, idx, then_proposed: bool):
+    import time
+
+    from . import filters
+
+    t0 = time.perf_counter()
+    desk = deskew_window(w)
+    timings = {"deskew": time.perf_counter() - t0}
+    out, params = desk.frames, (None, None, None)
+    if then_proposed:
+        t0 = time.perf_counter()
+        params = deskewed_parameters(desk, w.config)
+        timings["estimate_deskewed"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        out = filters.correct_frames(out, *params, threads=w.config.threads)
+        timings["correct"] = time.perf_counter() - t0
+    return _output([out[i] for i in idx], [np.flatnonzero(w.masks[i]) for i in idx], w, idx, *params, timings)
 
 
 @dataclass(frozen=True)
@@ -13,16 +116,21 @@ class Method:
     stages: tuple        # the chain's stages it uses (its own cost is theirs)
     needs_times: bool    # needs per-point time (Frame objects with times)
     from_paper: bool     # one of the paper's three columns (original, previous, proposed) or its SOR
+    apply: Callable      # (MethodInput, positions) -> MethodOutput
 
 
 _ALL = (
-    Method("none", "Original", "Original data", ("split",), False, True),
-    Method("sor", "SOR only", "SOR only", ("split", "sor"), False, True),
-    Method("previous", "Previous [12]", "Previous method [12]", ("split", "sor", "estimate", "correct"), False, True),
-    Method("proposed", "Proposed", "Proposed correction", ("split", "sor", "estimate", "correct"), False, True),
-    Method("deskew", "Deskew", "Deskew (per-point time)", ("split", "sor", "deskew"), True, False),
+    Method("none", "Original", "Original data", ("split",), False, True, _original),
+    Method("sor", "SOR only", "SOR only", ("split", "sor"), False, True, _sor_only),
+    Method("previous", "Previous [12]", "Previous method [12]", ("split", "sor", "estimate", "correct"), False, True,
+           lambda w, idx: _corrected(w, idx, limited=False)),
+    Method("proposed", "Proposed", "Proposed correction", ("split", "sor", "estimate", "correct"), False, True,
+           lambda w, idx: _corrected(w, idx, limited=True)),
+    Method("deskew", "Deskew", "Deskew (per-point time)", ("split", "sor", "deskew"), True, False,
+           lambda w, idx: _deskewed(w, idx, then_proposed=False)),
     Method("deskew+proposed", "Deskew + proposed", "Deskew + proposed",
-           ("split", "sor", "deskew", "estimate_deskewed", "correct"), True, False),
+           ("split", "sor", "deskew", "estimate_deskewed", "correct"), True, False,
+           lambda w, idx: _deskewed(w, idx, then_proposed=True)),
 )
 
 REGISTRY = {m.name: m for m in _ALL}

@@ -20,19 +20,20 @@ the ones it applied (from the compensated frames).
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass, field
 from typing import Optional, Sequence
 
 import numpy as np
 
-from . import filters
+from . import filters, methods
 from ._validation import as_points
-from .deskew import deskew_frames
 from .config import ChainConfig
-from .frames import Frame, split_frames
-from .methods import DESKEW_METHODS, METHODS, REGISTRY, method as method_entry
+from .frames import split_frames
+from .methods import METHODS, REGISTRY, method as method_entry
 from .head import head_track, lateral_vertical_thresholds
-from .motion import (Displacement, DisplacementCurve, centroid_track, fit_displacement_curve,
+from .methods import deskewed_parameters  # noqa: F401  (the name callers know here)
+from .motion import (Displacement, DisplacementCurve, centroid_track, fit_displacement_curve, fit_sprint_curve,
                      frame_displacement, radius_per_frame)
 
 
@@ -201,18 +202,56 @@ def _prepare(frames, t_ref, config: ChainConfig, need_times: bool, names) -> _Pr
 
 
 @dataclass
+class MotionEstimate:
+    """r_t, y_t, z_t of a run of SOR-cleaned frames and what they come from."""
+
+    centroids: np.ndarray
+    displacement: Displacement
+    curve: Optional[DisplacementCurve]     # None where the curve could not be fitted (fallback)
+    r_t: np.ndarray
+    head: np.ndarray
+    y_t: np.ndarray
+    z_t: np.ndarray
+
+
+def estimate_motion(cleaned, t_ref, config: ChainConfig, *, moving_window: bool = False,
+                    start=None) -> MotionEstimate:
+    """The motion parameters of SOR-cleaned frames (paper, III-A): r_t from the curve fitted to the
+    centroid's displacement per frame, y_t and z_t from the smoothed head track. The file path fits
+    over the whole recording from a cold start. The live job (``moving_window``) fits over its last
+    frames, the sprint curve from ``start`` (the last window's parameters); where no curve fits, r_t
+    is the median displacement instead (``curve`` None), as a stream cannot stop for one window."""
+    centroids = centroid_track(cleaned)
+    displacement = frame_displacement(centroids, t_ref)
+    comp = displacement.component(config.displacement_component)
+    if not moving_window:
+        curve = fit_displacement_curve(displacement.t, comp, config.curve, config.frame_duration, config.poly_degree)
+        r_t = radius_per_frame(curve, t_ref, config.r_scale, config.r_min)
+    else:
+        try:
+            if config.curve == "sprint":
+                curve = fit_sprint_curve(displacement.t, comp, config.frame_duration, start)
+            else:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    curve = fit_displacement_curve(displacement.t, comp, config.curve, config.frame_duration,
+                                                   config.poly_degree)
+            r_t = radius_per_frame(curve, t_ref, config.r_scale, config.r_min)
+        except ValueError:
+            curve = None
+            r_t = np.full(len(cleaned), max(config.r_scale * float(np.median(comp)), config.r_min))
+    head = head_track(cleaned, centroids, config.head_min_height, config.head_radius)
+    y_t, z_t = lateral_vertical_thresholds(head, config.smoothing_window, config.threshold_floor)
+    return MotionEstimate(centroids, displacement, curve, r_t, head, y_t, z_t)
+
+
+@dataclass
 class _Shared:
     """SOR and the motion estimate, computed once for every method of a sequence."""
 
     masks: list
     cleaned: list
-    centroids: np.ndarray
-    displacement: Displacement
-    curve: DisplacementCurve
-    r_t: np.ndarray
-    head: np.ndarray
-    y_t: np.ndarray
-    z_t: np.ndarray
+    estimate: MotionEstimate
     timings: dict
 
 
@@ -225,68 +264,23 @@ def _shared_stages(prep: _Prepared, config: ChainConfig) -> _Shared:
 
     t0 = time.perf_counter()
     cleaned = [d[m] for (d, _), m in zip(prep.checked, masks)]
-    centroids = centroid_track(cleaned)
-    displacement = frame_displacement(centroids, prep.t_ref)
-    curve = fit_displacement_curve(displacement.t, displacement.component(config.displacement_component),
-                                   config.curve, config.frame_duration, config.poly_degree)
-    r_t = radius_per_frame(curve, prep.t_ref, config.r_scale, config.r_min)
-    head = head_track(cleaned, centroids, config.head_min_height, config.head_radius)
-    y_t, z_t = lateral_vertical_thresholds(head, config.smoothing_window, config.threshold_floor)
+    estimate = estimate_motion(cleaned, prep.t_ref, config)
     timings["estimate"] = time.perf_counter() - t0
-    return _Shared(masks, cleaned, centroids, displacement, curve, r_t, head, y_t, z_t, timings)
+    return _Shared(masks, cleaned, estimate, timings)
 
 
 def _apply(method: str, prep: _Prepared, sh: _Shared, config: ChainConfig) -> SequenceResult:
-    """One method's output frames from the shared stages."""
-    timings = dict(sh.timings)
-    r_t_used, y_t_used, z_t_used = sh.r_t, sh.y_t, sh.z_t
+    """One method's output frames from the shared stages, by its registry entry."""
+    est = sh.estimate
+    w = methods.MethodInput([d for d, _ in prep.checked], sh.masks, sh.cleaned, prep.times, prep.t_ref, est, config)
     t0 = time.perf_counter()
-    if method in DESKEW_METHODS:
-        kept = [np.flatnonzero(m) for m in sh.masks]
-        t0 = time.perf_counter()
-        desk = deskew_frames(sh.cleaned, [t[m] for t, m in zip(prep.times, sh.masks)], prep.t_ref,
-                             form=config.deskew_track, window=config.deskew_window, degree=config.deskew_degree,
-                             limbs=config.deskew_limbs, flow_radius=config.deskew_flow_radius,
-                             flow_iterations=config.deskew_flow_iterations, flow_cell=config.deskew_flow_cell,
-                             threads=config.threads)
-        out = desk.frames
-        timings["deskew"] = time.perf_counter() - t0
-        if method == "deskew+proposed":
-            t0 = time.perf_counter()
-            r_t_used, y_t_used, z_t_used = deskewed_parameters(desk, config)
-            timings["estimate_deskewed"] = time.perf_counter() - t0
-            t0 = time.perf_counter()
-            out = filters.correct_frames(out, r_t_used, y_t_used, z_t_used, threads=config.threads)
-            timings["correct"] = time.perf_counter() - t0
-    elif method == "none":
-        out = [d for d, _ in prep.checked]
-        kept = [np.arange(d.shape[0]) for d, _ in prep.checked]
-    else:
-        kept = [np.flatnonzero(m) for m in sh.masks]
-        if method == "sor":
-            out = list(sh.cleaned)
-        else:
-            inf = np.full(len(sh.cleaned), np.inf)
-            yy, zz = (inf, inf) if method == "previous" else (sh.y_t, sh.z_t)
-            out = filters.correct_frames(sh.cleaned, sh.r_t, yy, zz, threads=config.threads)
-    if method not in DESKEW_METHODS:
-        timings["correct"] = time.perf_counter() - t0
-    out = [o.astype(dtype, copy=False) for o, (_, dtype) in zip(out, prep.checked)]
-
+    res = method_entry(method).apply(w, np.arange(len(sh.cleaned)))
+    timings = dict(sh.timings)
+    timings.update(res.timings or {"correct": time.perf_counter() - t0})
+    out = [o.astype(dtype, copy=False) for o, (_, dtype) in zip(res.frames, prep.checked)]
     params = FrameParameters(
-        frame_index=prep.frame_ids, t_ref=prep.t_ref, r_t=r_t_used, y_t=y_t_used, z_t=z_t_used,
+        frame_index=prep.frame_ids, t_ref=prep.t_ref, r_t=res.r_t, y_t=res.y_t, z_t=res.z_t,
         n_raw=np.array([d.shape[0] for d, _ in prep.checked]), n_sor=np.array([c.shape[0] for c in sh.cleaned]),
-        n_out=np.array([o.shape[0] for o in out]), centroid=sh.centroids, head=sh.head)
-    return SequenceResult(method, config, out, kept, list(prep.frames), params, sh.curve, sh.displacement, timings)
-
-
-def deskewed_parameters(desk, config: ChainConfig):
-    """r_t, y_t, z_t of the proposed correction applied after compensation: r_t is what the
-    limbs still move in one frame (median residual speed times the frame's duration), never
-    below ``deskew_r_floor``; y_t, z_t come from the head track of the compensated frames."""
-    speed = np.array([float(np.median(np.linalg.norm(u, axis=1))) if len(u) else 0.0 for u in desk.residual])
-    r_t = np.maximum(config.r_scale * speed * config.frame_duration, config.deskew_r_floor)
-    cen = centroid_track(desk.frames)
-    head = head_track(desk.frames, cen, config.head_min_height, config.head_radius)
-    y_t, z_t = lateral_vertical_thresholds(head, config.smoothing_window, config.threshold_floor)
-    return r_t, y_t, z_t
+        n_out=np.array([o.shape[0] for o in out]), centroid=est.centroids, head=est.head)
+    return SequenceResult(method, config, out, res.kept, list(prep.frames), params, est.curve, est.displacement,
+                          timings)

@@ -20,17 +20,17 @@ the order they arrived), and both write the same frames.
   split into Euclidean clusters (the C++ core, over the occupied cells of a fifth of the
   tolerance: ``cell_clusters``) and followed with the constant-velocity prediction of
   ``sprintblur.extraction``.
-* Chain: SOR per frame (k = 10, l = 2.0), then r_t from the displacement curve fitted over the
-  last ``window_frames`` runner frames and y_t, z_t from their head track (the estimates of
-  ``pipeline.process_frames`` over that window, causal); the correction of the newest frame.
-  The first ``min_frames`` runner frames are held until the window can be fitted. The deskew
-  methods run ``pipeline.process_frames`` over the window and take its newest frame.
+* Chain: SOR per frame (k = 10, l = 2.0) as each frame closes; then, over the last
+  ``window_frames`` runner frames, the file path's own steps: ``pipeline.estimate_motion`` (r_t
+  from the displacement curve, fitted from the last window's parameters; y_t, z_t from the head
+  track; causal) and the method's registry entry (``methods.Method.apply``) for the frames not yet
+  emitted. The first ``min_frames`` runner frames are held until the window can be fitted. The
+  deskew methods run ``pipeline.process_frames`` over the window and take its newest frame.
 """
 from __future__ import annotations
 
 import math
 import time
-import warnings
 from dataclasses import dataclass, field
 from typing import Callable, Optional
 
@@ -41,10 +41,10 @@ from ..background import BackgroundModel, OccupancyLearner
 from ..config import METHODS, ChainConfig
 from ..extraction import ExtractionConfig
 from ..frames import Frame
-from ..head import head_track, lateral_vertical_thresholds
-from ..motion import centroid_track, fit_displacement_curve, fit_sprint_curve, frame_displacement, radius_per_frame
+from ..methods import DESKEW_METHODS, MethodInput
+from ..methods import method as method_entry
 from ..mounting import Mounting
-from ..pipeline import DESKEW_METHODS, process_frames
+from ..pipeline import estimate_motion, process_frames
 
 RESTART_BACK_NS = 1_000_000_000
 RESTART_GAP_NS = 5_000_000_000
@@ -166,7 +166,7 @@ class StreamJob:
                 j += 1
             if dt != lp.IMU_DATA_TYPE:
                 rdt, n = lp.record_layout(dt)
-                recs = np.frombuffer(b"".join(p.raw[18:] for p in packets[i:j]), dtype=rdt).reshape(j - i, n)
+                recs = np.frombuffer(b"".join(p.raw[lp.DATA_HEADER.size:] for p in packets[i:j]), dtype=rdt).reshape(j - i, n)
                 dec = lp.decode_records(recs, dt)
                 ts = np.array([p.timestamp_ns for p in packets[i:j]], dtype=np.int64)
                 step = interval_ns(dt) if callable(interval_ns) else interval_ns
@@ -339,29 +339,8 @@ class StreamJob:
         self.process_seconds += time.process_time() - c0
 
     # ------------------------------------------------------------------ chain
-    def _estimate(self, cleaned, t_ref):
-        cfg = self.cfg.chain
-        cen = centroid_track(cleaned)
-        disp = frame_displacement(cen, t_ref)
-        comp = disp.component(cfg.displacement_component)
-        try:
-            if cfg.curve == "sprint":
-                curve = fit_sprint_curve(disp.t, comp, cfg.frame_duration, self._curve_start)
-                self._curve_start = [curve.params[k] for k in ("v_max", "tau", "t_start")]
-            else:
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore")
-                    curve = fit_displacement_curve(disp.t, comp, cfg.curve, cfg.frame_duration, cfg.poly_degree)
-            r_t = radius_per_frame(curve, t_ref, cfg.r_scale, cfg.r_min)
-        except ValueError:
-            self._curve_start = None
-            self.chain_fallbacks += 1
-            r_t = np.full(len(cleaned), max(cfg.r_scale * float(np.median(comp)), cfg.r_min))
-        head = head_track(cleaned, cen, cfg.head_min_height, cfg.head_radius)
-        y_t, z_t = lateral_vertical_thresholds(head, cfg.smoothing_window, cfg.threshold_floor)
-        return cen, head, r_t, y_t, z_t
-
     def _flush_window(self, force=False):
+        """The chain over the window (the file path's estimate and methods), for the frames pending."""
         if not self._pending:
             return
         n = len(self._window)
@@ -369,32 +348,30 @@ class StreamJob:
             if force:                       # a single runner frame at the end: SOR only
                 self._pending = []
             return
-        cfg, method = self.cfg.chain, self.cfg.method
+        cfg, entry = self.cfg.chain, method_entry(self.cfg.method)
         frames = [f for f, _ in self._window]
+        masks = [m for _, m in self._window]
         cleaned = [f.points[m] for f, m in self._window]
         t_ref = np.array([f.t_ref for f in frames])
-        cen, head, r_t, y_t, z_t = self._estimate(cleaned, t_ref)
-        desk = None
-        if method in DESKEW_METHODS:
-            desk = process_frames(frames, t_ref, method, cfg)
+        est = estimate_motion(cleaned, t_ref, cfg, moving_window=True, start=self._curve_start)
+        if est.curve is None or est.curve.form == "sprint":     # the next window starts from these
+            self._curve_start = est.curve and [est.curve.params[k] for k in ("v_max", "tau", "t_start")]
+        self.chain_fallbacks += est.curve is None
         pos = {f.index: i for i, f in enumerate(frames)}
-        for fr, keep, end_wall, held in self._pending:
-            i = pos[fr.index]
-            if method == "none":
-                out = fr.points
-            elif method == "sor":
-                out = cleaned[i]
-            elif method == "previous":
-                out = filters.correct_frame(cleaned[i], float(r_t[i]))
-            elif method == "proposed":
-                out = filters.correct_frame(cleaned[i], float(r_t[i]), float(y_t[i]), float(z_t[i]))
-            else:
-                out = desk.frames[i]
-                r_t, y_t, z_t = desk.params.r_t, desk.params.y_t, desk.params.z_t
+        idx = np.array([pos[fr.index] for fr, *_ in self._pending])
+        if entry.needs_times:
+            # Deskew over the window as the file path runs it: the frames whole, their own SOR.
+            desk = process_frames(frames, t_ref, entry.name, cfg)
+            out, r_t, y_t, z_t = [desk.frames[i] for i in idx], desk.params.r_t, desk.params.y_t, desk.params.z_t
+        else:
+            res = entry.apply(MethodInput([f.points for f in frames], masks, cleaned, None, t_ref, est, cfg), idx)
+            out, r_t, y_t, z_t = res.frames, est.r_t, est.y_t, est.z_t
+        cen, head = est.centroids, est.head
+        for (fr, keep, end_wall, held), i, pts in zip(self._pending, idx, out):
             speed = float("nan")
             if i > 0 and np.isfinite(cen[i - 1]).all():
                 speed = float(abs(cen[i, 0] - cen[i - 1, 0]) / (t_ref[i] - t_ref[i - 1]))
-            sf = StreamFrame(int(fr.index), float(fr.t_ref), np.asarray(out, dtype=np.float64), float(r_t[i]),
+            sf = StreamFrame(int(fr.index), float(fr.t_ref), np.asarray(pts, dtype=np.float64), float(r_t[i]),
                              float(y_t[i]), float(z_t[i]), len(fr.points), int(keep.sum()), cen[i], head[i], speed,
                              held=held or len(self._pending) > 1, at_end=self._finishing)
             sf.latency_s = self.clock() - end_wall
