@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 
 from ..config import METHODS
+from ..io.writers import FORMATS
 
 
 def register(sub) -> None:
@@ -24,7 +25,7 @@ def register(sub) -> None:
     p.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler (default: a LocalCluster)")
     p.add_argument("--workers", type=int, default=2, help="LocalCluster worker processes (default 2)")
     p.add_argument("--method", choices=METHODS, default="proposed", help="what to apply (default proposed)")
-    p.add_argument("--format", choices=("pcd", "ply", "las", "laz", "csv", "npz"), default=None,
+    p.add_argument("--format", choices=tuple(FORMATS), default=None,
                    help="frame files (default pcd)")
     from .inputs import add_chain_options, add_reading_options
 

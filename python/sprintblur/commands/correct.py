@@ -9,7 +9,9 @@ from ..config import METHODS
 from ._common import load_and_run
 from .inputs import InputOptions, add_input_options
 
-OUTPUT_FORMATS = ("pcd", "ply", "las", "laz", "csv", "npz")
+from ..io.writers import FORMATS
+
+OUTPUT_FORMATS = tuple(FORMATS)
 
 
 def register(sub) -> None:

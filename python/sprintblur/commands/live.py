@@ -5,6 +5,7 @@ import argparse
 import os
 
 from ..config import METHODS
+from ..io.writers import FORMATS
 
 
 def parse_hostport(text: str, default_port=None, what="--listen"):
@@ -31,7 +32,7 @@ def add_stream_options(p) -> None:
                    help="seconds at the start from which the static scene is learnt (default 1.0)")
     p.add_argument("--window-frames", type=int, default=10,
                    help="runner frames the motion parameters are estimated over (default 10)")
-    p.add_argument("--format", choices=("pcd", "ply", "las", "laz", "csv", "npz"), default="pcd",
+    p.add_argument("--format", choices=tuple(FORMATS), default="pcd",
                    help="frame files (default pcd)")
 
 

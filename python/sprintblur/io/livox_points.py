@@ -12,7 +12,15 @@ and depths as float32 metres instead of integer millimetres (same record sizes).
 """
 from __future__ import annotations
 
+import struct
+
 import numpy as np
+
+# The header of a Livox SDK v1 data packet (version, slot, lidar id, reserved, status code,
+# timestamp type, data type, timestamp), as the sensor sends it and as an LVX v1.1 package stores
+# it after a device index byte: defined here once, as a struct and as a numpy dtype.
+DATA_HEADER = struct.Struct("<BBBBIBB8s")                        # 18 bytes
+PACKAGE_HEADER = struct.Struct("<B" + DATA_HEADER.format[1:])    # 19 bytes: device index + the above
 
 # Device types of LVX v1.1 device info.
 DEVICE_TYPES = {0: "hub", 1: "mid-40/mid-100", 2: "tele-15", 3: "horizon", 6: "mid-70", 7: "avia"}
@@ -23,7 +31,7 @@ IMU_DATA_TYPE = 6
 PACKAGE_HEADER_DTYPE = np.dtype([("device_index", "u1"), ("version", "u1"), ("slot_id", "u1"),
                                  ("lidar_id", "u1"), ("reserved", "u1"), ("status_code", "<u4"),
                                  ("timestamp_type", "u1"), ("data_type", "u1"), ("timestamp", "u1", (8,))])
-assert PACKAGE_HEADER_DTYPE.itemsize == 19
+assert PACKAGE_HEADER_DTYPE.itemsize == PACKAGE_HEADER.size == 1 + DATA_HEADER.size
 # Byte offsets inside the package header, for strided checks on a memory map.
 DATA_TYPE_OFFSET = PACKAGE_HEADER_DTYPE.fields["data_type"][1]
 DEVICE_INDEX_OFFSET = 0

@@ -22,6 +22,7 @@ from typing import Optional
 import numpy as np
 
 from ..io.lvx import DeviceInfo
+from ..io.writers import FORMATS
 from ..livox_sdk import protocol as P
 from .lvx_stream import LvxStreamWriter
 from .stream import RESTART_BACK_NS, RESTART_GAP_NS, StreamConfig, StreamJob
@@ -110,7 +111,7 @@ class LiveSession:
         out = os.fspath(options.out_dir)
         if os.path.exists(out) and (not os.path.isdir(out) or os.listdir(out)):
             raise FileExistsError(f"{out} exists and is not an empty folder")
-        if options.frame_format not in ("pcd", "ply", "las", "laz", "csv", "npz"):
+        if options.frame_format not in FORMATS:
             raise ValueError(f"unknown frame format {options.frame_format!r}")
         if not (math.isfinite(options.duration) and options.duration > 0):
             raise ValueError(f"duration must be a finite number of seconds > 0, got {options.duration!r}")
@@ -148,7 +149,7 @@ class LiveSession:
             self.queue.append((pk, wall))
 
     def _write_frame(self, frame):
-        from ..io.writers import FORMATS, write_recording
+        from ..io.writers import write_recording
 
         name = os.path.join(self.out, FRAMES_DIR, f"frame_{frame.index:05d}{FORMATS[self.opt.frame_format]}")
         try:

@@ -46,7 +46,7 @@ ID_BROADCAST, ID_HANDSHAKE, ID_QUERY, ID_HEARTBEAT, ID_SAMPLING, ID_DISCONNECT =
 HEADER = struct.Struct("<BBHBHH")       # 9 bytes: sof, version, length, type, seq, crc16
 MIN_FRAME = HEADER.size + 2 + 4         # header, set and id, CRC32
 MAX_FRAME = 1400                        # the SDK's largest command frame fits one Ethernet datagram
-DATA_HEADER = struct.Struct("<BBBBIBB8s")   # 18 bytes
+DATA_HEADER = lp.DATA_HEADER                 # 18 bytes
 assert HEADER.size == 9 and DATA_HEADER.size == 18
 
 _INT64_MAX = 2 ** 63 - 1

@@ -40,7 +40,7 @@ DEVICE_INFO = struct.Struct("<16s16sBBB6f")       # 59 bytes, v1.1
 DEVICE_INFO_V0 = struct.Struct("<16s16sBB6f")     # 58 bytes, no extrinsic_enable
 FRAME_HEADER = struct.Struct("<QQQ")              # 24 bytes, v1.1 and LVX2
 FRAME_HEADER_V0 = struct.Struct("<QQQQ")          # 32 bytes, a package count added
-PACKAGE_HEADER = struct.Struct("<BBBBBIBB8s")     # 19 bytes, lp.PACKAGE_HEADER_DTYPE as a struct
+PACKAGE_HEADER = lp.PACKAGE_HEADER                 # 19 bytes, lp.PACKAGE_HEADER_DTYPE as a struct
 assert PACKAGE_HEADER.size == lp.PACKAGE_HEADER_DTYPE.itemsize
 
 MAX_DEVICES = 64          # a hub serves at most 32 lidars; more is a corrupt count
