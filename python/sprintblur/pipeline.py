@@ -123,13 +123,20 @@ def process_frames(frames: Sequence, t_ref, method: str = "proposed",
 
 
 def process_methods(frames: Sequence, t_ref, methods: Sequence[str],
-                    config: Optional[ChainConfig] = None) -> dict:
+                    config: Optional[ChainConfig] = None, check=None) -> dict:
     """Every method of ``methods`` on frames already cut: SOR and the estimate of r_t, y_t, z_t
-    once, then one correction a method. Returns name -> SequenceResult, in the order given."""
+    once, then one correction a method. Returns name -> SequenceResult, in the order given.
+    ``check``: called with the estimate's ``FrameParameters`` before any method runs (a refusal
+    there costs no method's work)."""
     config = config or ChainConfig()
     names = _method_names(None, methods)
     prepared = _prepare(frames, t_ref, config, any(method_entry(m).needs_times for m in names), names)
     shared = _shared_stages(prepared, config)
+    if check is not None:
+        est, n_sor = shared.estimate, np.array([c.shape[0] for c in shared.cleaned])
+        check(FrameParameters(frame_index=prepared.frame_ids, t_ref=prepared.t_ref, r_t=est.r_t, y_t=est.y_t,
+                              z_t=est.z_t, n_raw=np.array([d.shape[0] for d, _ in prepared.checked]), n_sor=n_sor,
+                              n_out=n_sor, centroid=est.centroids, head=est.head))
     return {m: _apply(m, prepared, shared, config) for m in names}
 
 

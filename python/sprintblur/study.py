@@ -213,13 +213,17 @@ def run_study(recording=None, *, points=None, times=None, pieces=None, methods: 
         bar.step("selection")
         if not any(len(f.points) for f in sel.frames):
             raise ValueError("no runner points found: check the mounting pose and the lane box")
-        results = process_methods(sel.frames, sel.reference_times(), names, config)
+        warnings = []
+
+        def plausible(params):
+            # The runner track and its r_t, y_t, z_t, checked before any method runs.
+            warnings.extend(check_track(params, config.frame_duration, config.r_scale, limits))
+            if warnings and check_plausible:
+                raise ValueError("implausible runner track: " + "; ".join(warnings) +
+                                 " (check_plausible=False / --allow-implausible to go on anyway)")
+
+        results = process_methods(sel.frames, sel.reference_times(), names, config, check=plausible)
         bar.step("chain")
-        first = results[names[0]]
-        warnings = check_track(first.params, config.frame_duration, config.r_scale, limits)
-        if warnings and check_plausible:
-            raise ValueError("implausible runner track: " + "; ".join(warnings) +
-                             " (check_plausible=False / --allow-implausible to go on anyway)")
         study = Study(sel, results, notes=notes + [f"warning: {w}" for w in warnings], warnings=warnings)
         if geometry:
             study.geometry = {m: score_geometry(recording, r, sel.mask) for m, r in results.items()}

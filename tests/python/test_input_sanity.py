@@ -186,6 +186,23 @@ def test_a_track_no_sprinter_can_run_is_refused_with_its_cause():
     assert any(n.startswith("warning: ") for n in kept.notes)
 
 
+def test_an_implausible_track_is_refused_before_any_method_runs(monkeypatch):
+    import dataclasses
+
+    from sprintblur import methods
+
+    pts, t = runner_stream(duration=3.0, points_at_10m=20000)
+    ran = []
+    entry = methods.REGISTRY["proposed"]
+    spy = dataclasses.replace(entry, apply=lambda w, idx: ran.append(len(idx)) or entry.apply(w, idx))
+    monkeypatch.setitem(methods.REGISTRY, "proposed", spy)
+    with pytest.raises(ValueError, match="implausible runner track"):
+        run_study(points=pts, times=t / 10, methods=["proposed"], selection="given")
+    assert ran == []
+    run_study(points=pts, times=t, methods=["proposed"], selection="given")
+    assert len(ran) == 1 and ran[0] > 10       # the spy is the entry the chain applies
+
+
 def _params(centroid, t, r_t=0.3, y_t=0.05, z_t=0.05):
     n = len(t)
     full = lambda v: np.full(n, v, float)
