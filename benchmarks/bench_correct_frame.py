@@ -18,7 +18,7 @@ from scipy.spatial import cKDTree
 
 import sprintblur
 from sprintblur import _core
-from sprintblur.synthetic import runner_like_cloud
+from sprintblur.sim.synthetic import runner_like_cloud
 
 try:  # optional baseline
     import open3d as o3d

@@ -48,6 +48,13 @@ class ExtractionConfig:
             if box.shape != (3, 2) or not (box[:, 0] < box[:, 1]).all():
                 raise ValueError("lane_box must be ((x0, x1), (y0, y1), (z0, z1)) with x0 < x1 etc.")
 
+    def in_lane(self, points) -> np.ndarray:
+        """(N,) True for the points inside the lane box (every point where there is none)."""
+        if self.lane_box is None:
+            return np.ones(len(points), bool)
+        box = np.asarray(self.lane_box, dtype=float)
+        return ((points >= box[:, 0]) & (points <= box[:, 1])).all(axis=1)
+
 
 @dataclass
 class ExtractionResult:
@@ -116,10 +123,7 @@ def extract_runner(points, times, config: Optional[ExtractionConfig] = None,
     data, _ = as_points(points)
     t = as_times(times, data.shape[0])
     background = _background(data, t, cfg.voxel_size, cfg.window, cfg.static_fraction)
-    candidate = ~background
-    if cfg.lane_box is not None:
-        box = np.asarray(cfg.lane_box, dtype=float)
-        candidate &= ((data >= box[:, 0]) & (data <= box[:, 1])).all(axis=1)
+    candidate = ~background & cfg.in_lane(data)
     frames = split_checked(data, t, frame_duration, t0=t0, n_frames=n_frames, keep_empty=False)
     mask = np.zeros(data.shape[0], bool)
     frame_indices, centroids = [], np.full((len(frames), 3), np.nan)
@@ -206,7 +210,6 @@ def extract_runner_pieces(pieces, config: Optional[ExtractionConfig] = None, fra
     if start > summary.last:
         raise ValueError(f"t0 = {start!r} s is after the last time ({summary.last!r} s): no point falls in a frame")
     limit = int(np.floor((summary.last - start) / frame_duration)) + 1 if n_frames is None else int(n_frames)
-    box = None if cfg.lane_box is None else np.asarray(cfg.lane_box, dtype=float)
     follower = RunnerFollower(cfg)
     frames, frame_indices, centroids = [], [], []
 
@@ -232,8 +235,8 @@ def extract_runner_pieces(pieces, config: Optional[ExtractionConfig] = None, fra
         if n == 0:
             continue
         candidate = ~static
-        if box is not None:
-            candidate &= ((data >= box[:, 0]) & (data <= box[:, 1])).all(axis=1)
+        if cfg.lane_box is not None:
+            candidate &= cfg.in_lane(data)
         k = frame_numbers(t, start, frame_duration)   # as split_checked places them
         inside = np.flatnonzero((t >= start) & (k < limit))
         if inside.size:

@@ -43,7 +43,7 @@ def _scene_file(tmp_path):
     import numpy as np
 
     from sprintblur.mounting import Mounting
-    from sprintblur.synthetic import scene_stream
+    from sprintblur.sim.synthetic import scene_stream
 
     p, t, _ = scene_stream(duration=1.5, seed=5, background_points=40000)
     path = tmp_path / "scene.npz"
@@ -152,7 +152,7 @@ def test_bad_inputs_exit_2_with_one_line(tmp_path, capsys):
 def test_text_columns_and_time_options_reach_the_reader(tmp_path, capsys):
     import numpy as np
 
-    from sprintblur.synthetic import runner_stream
+    from sprintblur.sim.synthetic import runner_stream
 
     p, t = runner_stream(duration=1.0, seed=2)
     path = tmp_path / "runner.csv"

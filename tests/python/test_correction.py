@@ -6,7 +6,7 @@ import pytest
 
 import sprintblur
 from reference import brute_correction, clusters_with_outliers
-from sprintblur.synthetic import runner_like_cloud
+from sprintblur.sim.synthetic import runner_like_cloud
 
 INF = math.inf
 REGIONS = [(0.0, 0.0, 0.0), (0.05, 0.01, 0.01), (0.2, 0.05, 0.03), (0.5, INF, INF), (0.3, 0.0, INF),

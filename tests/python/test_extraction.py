@@ -3,7 +3,7 @@ import pytest
 
 from sprintblur import _core
 from sprintblur.extraction import ExtractionConfig, background_mask, extract_runner, precision_recall
-from sprintblur.synthetic import scene_stream
+from sprintblur.sim.synthetic import scene_stream
 
 
 @pytest.fixture(scope="module")

@@ -21,7 +21,7 @@ PLACEMENT = ["--track-axes", "--no-extract"]
 @pytest.fixture(scope="module")
 def renamed_csv(tmp_path_factory):
     """A runner in track axes as CSV with the header a,b,c,d (x, y, z, time in ms)."""
-    from sprintblur.synthetic import runner_stream
+    from sprintblur.sim.synthetic import runner_stream
 
     p, t = runner_stream(duration=DURATION, seed=3)
     path = tmp_path_factory.mktemp("csv") / "renamed.csv"

@@ -14,7 +14,7 @@ from sprintblur.frames import split_frames
 from sprintblur.pipeline import FrameParameters
 from sprintblur.plausibility import check_track
 from sprintblur.study import run_study
-from sprintblur.synthetic import runner_stream, scene_stream
+from sprintblur.sim.synthetic import runner_stream, scene_stream
 
 
 def _stream(n=400, span=2.0, seed=0):

@@ -160,7 +160,7 @@ def _visible(folder):
 
 def _scene(tmp_path):
     from sprintblur.mounting import Mounting
-    from sprintblur.synthetic import scene_stream
+    from sprintblur.sim.synthetic import scene_stream
 
     p, t, _ = scene_stream(duration=1.0, seed=5, background_points=20000)
     path = tmp_path / "scene.npz"

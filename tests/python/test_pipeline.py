@@ -6,7 +6,7 @@ import pytest
 import sprintblur
 from sprintblur.config import ChainConfig
 from sprintblur.pipeline import process_frames, process_sequence
-from sprintblur.synthetic import runner_stream
+from sprintblur.sim.synthetic import runner_stream
 
 
 @pytest.fixture(scope="module")

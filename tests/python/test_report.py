@@ -4,7 +4,7 @@ import pytest
 from sprintblur.io.atomic import MANIFEST
 from sprintblur.pipeline import process_sequence
 from sprintblur.report import write_report
-from sprintblur.synthetic import runner_stream
+from sprintblur.sim.synthetic import runner_stream
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

@@ -4,7 +4,7 @@ import pytest
 import sprintblur
 from reference import brute_sor_open3d, brute_sor_pcl, clusters_with_outliers
 from sprintblur import _core
-from sprintblur.synthetic import runner_like_cloud
+from sprintblur.sim.synthetic import runner_like_cloud
 
 
 def as_float32_values(p):

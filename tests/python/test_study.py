@@ -8,7 +8,7 @@ from sprintblur.config import ChainConfig
 from sprintblur.methods import DESKEW_METHODS, METHODS, REGISTRY, parse_methods
 from sprintblur.pipeline import process_sequence
 from sprintblur.study import SELECTIONS, run_study, select
-from sprintblur.synthetic import runner_stream, scene_stream
+from sprintblur.sim.synthetic import runner_stream, scene_stream
 
 
 @pytest.fixture(scope="module")

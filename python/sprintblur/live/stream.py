@@ -306,10 +306,7 @@ class StreamJob:
         if not self.cfg.extract:
             return np.arange(len(pts))
         e = self.cfg.extraction
-        cand = ~self.background.mask(pts, sensor)
-        if e.lane_box is not None:
-            box = np.asarray(e.lane_box, dtype=float)
-            cand &= ((pts >= box[:, 0]) & (pts <= box[:, 1])).all(axis=1)
+        cand = ~self.background.mask(pts, sensor) & e.in_lane(pts)
         idx = np.flatnonzero(cand)
         if idx.size < e.min_points:
             return np.zeros(0, np.int64)

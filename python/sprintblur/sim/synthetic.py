@@ -2,13 +2,18 @@
 sprint kinematics, sampled point by point in time so that it carries real motion blur.
 
 It is the stand-in used by tests and benchmarks that need runner-shaped clouds fast; the
-physically faithful recording is the simulator's (`sprintblur.sim`).
+physically faithful recording is the simulator's (`sprintblur.sim`). Like the simulator it is
+ground truth, so its forward motion is written here, not taken from the estimators' model.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from .motion import sprint_distance
+
+def sprint_distance(t, v_max, tau, t_start):
+    """The truth's forward motion: v_max (1 - exp(-(t - t_start)/tau)) integrated from t_start."""
+    s = np.maximum(np.asarray(t, dtype=np.float64) - t_start, 0.0)
+    return v_max * (s + tau * np.expm1(-s / tau))
 
 # (name, parent joint or None, length, radius): limbs as capsules hanging from joints.
 _HIP_Y, _SHOULDER_Y = 0.09, 0.19
