@@ -15,7 +15,7 @@ import numpy as np
 from .. import options
 from ..limits import resolve
 from ..recording import PointRecording
-from .reader import _cut, _err, _File
+from .reader import _cut, _err, _File, walk_frames
 from .records import (FRAME_HEADER, LVX2_DEVICE_INFO as DEVICE_INFO, LVX2_DEVICE_TYPES as DEVICE_TYPES,
                       LVX2_MAX_PACKAGE_POINTS as MAX_PACKAGE_POINTS, LVX2_PACKAGE_HEADER_DTYPE as PACKAGE_HEADER_DTYPE,
                       LVX2_POINT_DTYPES as POINT_DTYPES, LVX2_POINT_INTERVAL_NS as POINT_INTERVAL_NS, MAGIC,
@@ -87,32 +87,8 @@ def _index(f, allow_truncated):
                         "extrinsics": {"enabled": bool(ext),
                                        **dict(zip(("roll", "pitch", "yaw", "x", "y", "z"), map(float, pose)))}})
         pos += DEVICE_INFO.size
-    frames, offsets, first, truncated = [], [], [0], False
-    while pos < f.size:
-        if pos + FRAME_HEADER.size > f.size:
-            if allow_truncated:
-                truncated = True
-                break
-            raise _err(path, f"truncated frame header at byte {pos}")
-        cur, nxt, idx = FRAME_HEADER.unpack_from(f.mm, pos)
-        if cur != pos:
-            raise _err(path, f"frame header at byte {pos} gives current_offset {cur}")
-        if nxt == 0:
-            nxt = f.size
-        if nxt < pos + FRAME_HEADER.size:
-            raise _err(path, f"frame at byte {pos}: next_offset {nxt} does not move forward")
-        cut = nxt > f.size
-        if cut and not allow_truncated:
-            raise _err(path, f"frame at byte {pos}: next_offset {nxt} is past the end of the file "
-                             f"({f.size} bytes; truncated file?)")
-        off, partial = _frame_packages(f, pos + FRAME_HEADER.size, min(nxt, f.size), allow_truncated)
-        frames.append(idx)
-        offsets.append(off)
-        first.append(first[-1] + len(off))
-        if cut or partial:
-            truncated = True
-            break
-        pos = nxt
+    frames, _, first, offsets, truncated = walk_frames(
+        f, pos, FRAME_HEADER, lambda a, b, cut_ok: _frame_packages(f, a, b, cut_ok), allow_truncated)
     off = np.concatenate(offsets) if offsets else np.zeros(0, np.int64)
     h = PACKAGE_HEADER_DTYPE.itemsize
     hdr = np.ascontiguousarray(f.rows(off, h)).view(PACKAGE_HEADER_DTYPE).reshape(-1)

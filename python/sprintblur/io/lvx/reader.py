@@ -166,6 +166,49 @@ def _frame_packages(f, gen, start, end, allow_truncated):
     return np.array(offsets, np.int64), False
 
 
+def walk_frames(f, pos, frame_header, packages, allow_truncated):
+    """The frames of an LVX v1.1, v0 or LVX2 file from byte ``pos`` on: each frame header is checked
+    against where it stands and where the next one starts, and ``packages(start, end, cut_ok)``
+    splits its body into package offsets (and whether the last one was cut). Returns the frame
+    indices, frame offsets, the first package of every frame (and the total), the package offsets
+    a frame and whether the file ends inside a frame (only with ``allow_truncated``)."""
+    path = f.path
+    fh = frame_header
+    frame_index, frame_offset, first, offsets = [], [], [0], []
+    truncated = False
+    while pos < f.size:
+        if pos + fh.size > f.size:
+            if allow_truncated:
+                truncated = True
+                break
+            raise _err(path, f"truncated frame header at byte {pos}")
+        cur, nxt, idx, *cnt = fh.unpack_from(f.mm, pos)
+        if cur != pos:
+            raise _err(path, f"frame header at byte {pos} gives current_offset {cur}")
+        if nxt == 0:                     # some writers mark the last frame with 0
+            nxt = f.size
+        if nxt < pos + fh.size:
+            raise _err(path, f"frame at byte {pos}: next_offset {nxt} does not move forward")
+        cut = False
+        if nxt > f.size:
+            if not allow_truncated:
+                raise _err(path, f"frame at byte {pos}: next_offset {nxt} is past the end of the file "
+                                 f"({f.size} bytes; truncated file?)")
+            nxt, cut = f.size, True
+        off, partial = packages(pos + fh.size, nxt, allow_truncated)
+        if cnt and not (cut or partial) and cnt[0] != len(off):    # v0 frame headers count their packages
+            raise _err(path, f"frame at byte {pos} announces {cnt[0]} packages but holds {len(off)}")
+        frame_index.append(idx)
+        frame_offset.append(pos)
+        offsets.append(off)
+        first.append(first[-1] + len(off))
+        if cut or partial:
+            truncated = True
+            break
+        pos = nxt
+    return frame_index, frame_offset, first, offsets, truncated
+
+
 def _index(f, allow_truncated=False) -> LvxIndex:
     path = f.path
     if f.size < PUBLIC_HEADER.size:
@@ -199,39 +242,8 @@ def _index(f, allow_truncated=False) -> LvxIndex:
     if count > MAX_DEVICES:
         raise _err(path, f"absurd device count {count}")
     devices, pos = _devices(f, gen, count, pos)
-    fh = _FRAME_HEADER[gen]
-    frame_index, frame_offset, first, offsets = [], [], [0], []
-    truncated = False
-    while pos < f.size:
-        if pos + fh.size > f.size:
-            if allow_truncated:
-                truncated = True
-                break
-            raise _err(path, f"truncated frame header at byte {pos}")
-        cur, nxt, idx, *cnt = fh.unpack_from(f.mm, pos)
-        if cur != pos:
-            raise _err(path, f"frame header at byte {pos} gives current_offset {cur}")
-        if nxt == 0 and f.size - pos >= fh.size:   # some writers mark the last frame with 0
-            nxt = f.size
-        if nxt < pos + fh.size:
-            raise _err(path, f"frame at byte {pos}: next_offset {nxt} does not move forward")
-        cut = False
-        if nxt > f.size:
-            if not allow_truncated:
-                raise _err(path, f"frame at byte {pos}: next_offset {nxt} is past the end of the file "
-                                 f"({f.size} bytes; truncated file?)")
-            nxt, cut = f.size, True
-        off, partial = _frame_packages(f, gen, pos + fh.size, nxt, allow_truncated)
-        if cnt and not (cut or partial) and cnt[0] != len(off):
-            raise _err(path, f"frame at byte {pos} announces {cnt[0]} packages but holds {len(off)}")
-        frame_index.append(idx)
-        frame_offset.append(pos)
-        offsets.append(off)
-        first.append(first[-1] + len(off))
-        if cut or partial:
-            truncated = True
-            break
-        pos = nxt
+    frame_index, frame_offset, first, offsets, truncated = walk_frames(
+        f, pos, _FRAME_HEADER[gen], lambda a, b, cut_ok: _frame_packages(f, gen, a, b, cut_ok), allow_truncated)
     package_offset = np.concatenate(offsets) if offsets else np.zeros(0, np.int64)
     hsize = lp.PACKAGE_HEADER_DTYPE.itemsize
     raw = f.rows(package_offset, hsize)
