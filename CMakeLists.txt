@@ -28,6 +28,7 @@ add_library(sprintblur_core STATIC
   cpp/src/neighbor_index.cpp
   cpp/src/uniform_grid.cpp
   cpp/src/outlier_removal.cpp
+  cpp/src/sor_grid_knn.cpp
   cpp/src/correction.cpp
   cpp/src/batch.cpp
   cpp/src/clustering.cpp
