@@ -30,7 +30,7 @@ add_library(sprintblur_core STATIC
   cpp/src/outlier_removal.cpp
   cpp/src/sor_grid_knn.cpp
   cpp/src/correction.cpp
-  cpp/src/batch.cpp
+  cpp/src/frame_sequence.cpp
   cpp/src/clustering.cpp
   cpp/src/background.cpp
   cpp/src/mounting.cpp

@@ -15,7 +15,7 @@
 #include <pybind11/stl.h>
 
 #include "common.hpp"
-#include "sprintblur/batch.hpp"
+#include "sprintblur/frame_sequence.hpp"
 #include "sprintblur/correction.hpp"
 #include "sprintblur/neighbor_index.hpp"
 #include "sprintblur/outlier_removal.hpp"
@@ -161,7 +161,7 @@ std::vector<double> per_frame_arg(const py::object& obj, const char* name) {
   return out;
 }
 
-py::list sor_batch(const py::object& frames_obj, const py::object& k_obj, const py::object& ratio_obj,
+py::list sor_frames(const py::object& frames_obj, const py::object& k_obj, const py::object& ratio_obj,
                    const py::object& definition, const py::object& threads_obj) {
   const SorDefinition def = parse_definition(definition);
   const std::vector<PointsArray> frames = frames_arg(frames_obj);
@@ -182,7 +182,7 @@ py::list sor_batch(const py::object& frames_obj, const py::object& k_obj, const 
     outputs.push_back({keeps[f].mutable_data(), means[f].mutable_data(), &thresholds[f]});
   {
     py::gil_scoped_release release;
-    statistical_outlier_removal_batch(views, k, std_ratio, def, outputs, threads);
+    statistical_outlier_removal_frames(views, k, std_ratio, def, outputs, threads);
   }
   py::list out;
   for (std::size_t f = 0; f < frames.size(); ++f) out.append(py::make_tuple(keeps[f], means[f], thresholds[f]));
@@ -207,7 +207,7 @@ py::tuple correct_single(const py::object& points_obj, const py::object& r_t, co
   return py::make_tuple(out, counts);
 }
 
-py::list correct_batch(const py::object& frames_obj, const py::object& r_obj, const py::object& y_obj,
+py::list correct_frames(const py::object& frames_obj, const py::object& r_obj, const py::object& y_obj,
                        const py::object& z_obj, const py::object& threads_obj) {
   const std::vector<PointsArray> frames = frames_arg(frames_obj);
   const std::vector<double> r_t = per_frame_arg(r_obj, "r_t"), y_t = per_frame_arg(y_obj, "y_t"),
@@ -231,7 +231,7 @@ py::list correct_batch(const py::object& frames_obj, const py::object& r_obj, co
   for (std::size_t f = 0; f < nf; ++f) outputs.push_back({outs[f].mutable_data(), counts[f].mutable_data()});
   {
     py::gil_scoped_release release;
-    constrained_centroid_batch(views, regions, outputs, threads);
+    constrained_centroid_frames(views, regions, outputs, threads);
   }
   py::list result;
   for (std::size_t f = 0; f < nf; ++f) result.append(py::make_tuple(outs[f], counts[f]));
@@ -304,12 +304,12 @@ void bind_filters(py::module_& m) {
   m.def("statistical_outlier_removal", &sor_single, py::arg("points"), py::arg("k"),
         py::arg("std_ratio"), py::arg("definition") = "pcl", py::arg("threads") = 1,
         "(keep mask, mean neighbour distance per point, threshold)");
-  m.def("statistical_outlier_removal_batch", &sor_batch, py::arg("frames"), py::arg("k"),
+  m.def("statistical_outlier_removal_frames", &sor_frames, py::arg("frames"), py::arg("k"),
         py::arg("std_ratio"), py::arg("definition") = "pcl", py::arg("threads") = 0,
         "statistical_outlier_removal on many frames, in parallel over frames");
   m.def("constrained_centroid", &correct_single, py::arg("points"), py::arg("r_t"), py::arg("y_t"),
         py::arg("z_t"), py::arg("threads") = 1, "(corrected points, neighbour count per point)");
-  m.def("constrained_centroid_batch", &correct_batch, py::arg("frames"), py::arg("r_t"),
+  m.def("constrained_centroid_frames", &correct_frames, py::arg("frames"), py::arg("r_t"),
         py::arg("y_t"), py::arg("z_t"), py::arg("threads") = 0,
         "constrained_centroid on many frames, in parallel over frames");
   m.def("sor_then_correct", &sor_correct_single, py::arg("points"), py::arg("k"), py::arg("std_ratio"),

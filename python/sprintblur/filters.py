@@ -93,7 +93,7 @@ def statistical_outlier_masks(frames: Sequence, k: int = 10, std_ratio: float = 
     for i in range(len(datas)):
         if datas[i].shape[0] == 0:
             masks[i] = np.zeros(0, bool)
-    results = _core.statistical_outlier_removal_batch([datas[i] for i in busy], k, std_ratio, definition,
+    results = _core.statistical_outlier_removal_frames([datas[i] for i in busy], k, std_ratio, definition,
                                                       threads=as_threads(threads))
     for i, (mask, _, _) in zip(busy, results):
         masks[i] = mask
@@ -114,5 +114,5 @@ def correct_frames(frames: Sequence, r_t, y_t, z_t, *, threads: int = 0) -> list
         except ValueError:
             raise ValueError(f"{name} must be one number or one per frame ({n}), got shape {raw.shape}") from None
         params.append([as_nonnegative(v, f"{name}[{i}]") for i, v in enumerate(arr)])
-    results = _core.constrained_centroid_batch([d for d, _ in checked], *params, threads=as_threads(threads))
+    results = _core.constrained_centroid_frames([d for d, _ in checked], *params, threads=as_threads(threads))
     return [out.astype(dtype, copy=False) for (out, _), (_, dtype) in zip(results, checked)]

@@ -30,10 +30,10 @@ CORE_ON_POINTS = {
     "NeighborIndex": lambda p: _core.NeighborIndex(p),
     "statistical_outlier_removal": lambda p: _core.statistical_outlier_removal(p, 10, 2.0),
     "statistical_outlier_removal open3d": lambda p: _core.statistical_outlier_removal(p, 10, 2.0, "open3d"),
-    "statistical_outlier_removal_batch": lambda p: _core.statistical_outlier_removal_batch([cloud(), p], 10, 2.0),
+    "statistical_outlier_removal_frames": lambda p: _core.statistical_outlier_removal_frames([cloud(), p], 10, 2.0),
     "constrained_centroid": lambda p: _core.constrained_centroid(p, 0.1, 0.05, 0.05),
     "constrained_centroid previous": lambda p: _core.constrained_centroid(p, math.inf, math.inf, math.inf),
-    "constrained_centroid_batch": lambda p: _core.constrained_centroid_batch([p], [0.1], [0.05], [0.05]),
+    "constrained_centroid_frames": lambda p: _core.constrained_centroid_frames([p], [0.1], [0.05], [0.05]),
     "euclidean_clusters": lambda p: _core.euclidean_clusters(p, 0.1),
     "pcl_statistical_outlier_mask": lambda p: _core.pcl_statistical_outlier_mask(p, 10, 2.0),
     "knn query": lambda p: _core.NeighborIndex(cloud()).knn(p, 3),
@@ -60,7 +60,7 @@ def test_core_names_the_coordinate_and_the_range():
         _core.constrained_centroid(with_value(1e155), 0.1, 0.05, 0.05)
     assert "points" in str(info.value)
     with pytest.raises(ValueError, match=r"frame 1 has coordinate 1e\+308"):
-        _core.statistical_outlier_removal_batch([cloud(), with_value(1e308)], 10, 2.0)
+        _core.statistical_outlier_removal_frames([cloud(), with_value(1e308)], 10, 2.0)
     with pytest.raises(ValueError, match="NaN or inf"):
         _core.constrained_centroid(with_value(math.nan), 0.1, 0.05, 0.05)
     with pytest.raises(ValueError, match="NaN or inf"):
@@ -87,7 +87,7 @@ def test_finite_radii_beyond_the_range_are_refused(value):
         with pytest.raises(ValueError, match=name):
             _core.constrained_centroid(p, *args)
         with pytest.raises(ValueError, match=name):
-            _core.constrained_centroid_batch([p, p], *[[1.0, a] for a in args])
+            _core.constrained_centroid_frames([p, p], *[[1.0, a] for a in args])
         with pytest.raises(ValueError, match=name):
             correct_frame(p, *args)
         with pytest.raises(ValueError, match=name):
@@ -127,10 +127,10 @@ BAD_THREADS = [2**40, -1, 2**70, -(2**70), 1.5, "2", True]
 
 CORE_WITH_THREADS = {
     "statistical_outlier_removal": lambda t: _core.statistical_outlier_removal(cloud(), 10, 2.0, threads=t),
-    "statistical_outlier_removal_batch": lambda t: _core.statistical_outlier_removal_batch([cloud()], 10, 2.0,
+    "statistical_outlier_removal_frames": lambda t: _core.statistical_outlier_removal_frames([cloud()], 10, 2.0,
                                                                                            threads=t),
     "constrained_centroid": lambda t: _core.constrained_centroid(cloud(), 0.1, 0.05, 0.05, threads=t),
-    "constrained_centroid_batch": lambda t: _core.constrained_centroid_batch([cloud()], [0.1], [0.1], [0.1],
+    "constrained_centroid_frames": lambda t: _core.constrained_centroid_frames([cloud()], [0.1], [0.1], [0.1],
                                                                              threads=t),
     "farthest_point_sample": lambda t: _core.farthest_point_sample(cloud()[None].astype(np.float32), 4, None, t),
     "ball_query": lambda t: _core.ball_query(cloud()[None].astype(np.float32), cloud()[None].astype(np.float32),
@@ -169,7 +169,7 @@ def test_core_refuses_bad_k(k):
     p = cloud()
     f = p[None].astype(np.float32)
     for call in (lambda: _core.statistical_outlier_removal(p, k, 2.0),
-                 lambda: _core.statistical_outlier_removal_batch([p], k, 2.0),
+                 lambda: _core.statistical_outlier_removal_frames([p], k, 2.0),
                  lambda: _core.pcl_statistical_outlier_mask(p, k, 2.0),
                  lambda: _core.NeighborIndex(p).knn(p, k),
                  lambda: _core.ball_query(f, f, 0.2, k)):
@@ -197,9 +197,9 @@ def test_core_refuses_other_bad_integers_and_huge_outputs():
     with pytest.raises(ValueError, match="definition"):
         _core.statistical_outlier_removal(p, 10, 2.0, 3)
     with pytest.raises(ValueError, match="frames"):
-        _core.constrained_centroid_batch(p[0, 0], [0.1], [0.1], [0.1])
+        _core.constrained_centroid_frames(p[0, 0], [0.1], [0.1], [0.1])
     with pytest.raises(ValueError, match="frame 1"):
-        _core.statistical_outlier_removal_batch([p, "not a cloud"], 10, 2.0)
+        _core.statistical_outlier_removal_frames([p, "not a cloud"], 10, 2.0)
 
 
 # --- inside the range ----------------------------------------------------------------------------

@@ -1,4 +1,4 @@
-#include "sprintblur/batch.hpp"
+#include "sprintblur/frame_sequence.hpp"
 
 #include <algorithm>
 #include <stdexcept>
@@ -30,7 +30,7 @@ void statistical_outlier_removal_into(CloudView cloud, int k, double std_ratio, 
   if (out.threshold) *out.threshold = r.threshold;
 }
 
-void statistical_outlier_removal_batch(const std::vector<CloudView>& frames, int k, double std_ratio,
+void statistical_outlier_removal_frames(const std::vector<CloudView>& frames, int k, double std_ratio,
                                        SorDefinition definition, const std::vector<SorOutput>& outputs,
                                        int threads) {
   require_outputs(frames.size(), outputs.size());
@@ -55,7 +55,7 @@ void validate_regions(const std::vector<CorrectionRegion>& regions) {
   }
 }
 
-void constrained_centroid_batch(const std::vector<CloudView>& frames, const std::vector<CorrectionRegion>& regions,
+void constrained_centroid_frames(const std::vector<CloudView>& frames, const std::vector<CorrectionRegion>& regions,
                                 const std::vector<CorrectionOutput>& outputs, int threads) {
   require_outputs(frames.size(), outputs.size());
   if (regions.size() != frames.size())

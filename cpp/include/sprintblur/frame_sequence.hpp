@@ -26,7 +26,7 @@ void statistical_outlier_removal_into(CloudView cloud, int k, double std_ratio, 
                                       const SorOutput& out, int threads = 1);
 
 // frames.size() == outputs.size().
-void statistical_outlier_removal_batch(const std::vector<CloudView>& frames, int k, double std_ratio,
+void statistical_outlier_removal_frames(const std::vector<CloudView>& frames, int k, double std_ratio,
                                        SorDefinition definition, const std::vector<SorOutput>& outputs,
                                        int threads = 0);
 
@@ -38,7 +38,7 @@ struct CorrectionOutput {
 
 // Checks every region first (a bad one is reported with its frame before any work starts).
 // frames, regions and outputs have one entry a frame.
-void constrained_centroid_batch(const std::vector<CloudView>& frames, const std::vector<CorrectionRegion>& regions,
+void constrained_centroid_frames(const std::vector<CloudView>& frames, const std::vector<CorrectionRegion>& regions,
                                 const std::vector<CorrectionOutput>& outputs, int threads = 0);
 
 // Throws std::invalid_argument with "frame <f>: " before a bad region's own message.
