@@ -271,3 +271,31 @@ def test_the_fuzz_replay_runs_each_input_in_a_process_of_its_own():
                          capture_output=True, text=True, timeout=600, env=dict(os.environ, RUST_BACKTRACE="0"))
     assert out.returncode == 0, out.stdout + out.stderr[-2000:]
     assert f"{len(laz)} inputs replayed one a process, 0 failed" in out.stdout
+
+
+def _pass_trace(log: str) -> list:
+    """What a libFuzzer pass did, input by input (new coverage, reductions), without its timings."""
+    import re
+
+    return [re.sub(r"exec/s: \d+ rss: \d+Mb", "", line) for line in log.splitlines()
+            if re.match(r"#\d+\s+(NEW|REDUCE|INITED|DONE)", line)]
+
+
+@pytest.mark.slow
+def test_the_short_fuzz_pass_is_the_same_pass_every_time():
+    """fuzz/run.sh --short, twice: the same inputs found, the same coverage, line by line."""
+    import shutil
+    import subprocess
+
+    pytest.importorskip("atheris")
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    if shutil.which("setarch") is None:
+        pytest.skip("setarch (util-linux) is not installed")
+    traces = []
+    for _ in range(2):
+        out = subprocess.run(["bash", os.path.join(root, "fuzz", "run.sh"), "--short", "pcd"], capture_output=True,
+                             text=True, timeout=600, env=dict(os.environ, FUZZ_RUNS="4000"))
+        assert out.returncode == 0, out.stdout + out.stderr
+        with open(os.path.join(root, "build", "fuzz", "logs", "pcd.log")) as f:
+            traces.append(_pass_trace(f.read()))
+    assert len(traces[0]) > 5 and traces[0] == traces[1]
