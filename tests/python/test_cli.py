@@ -189,3 +189,16 @@ def test_help_imports_no_torch():
                             "print('torch' in sys.modules, file=sys.stderr)", *cmd, "--help"],
                            capture_output=True, text=True)
         assert r.returncode == 0 and "usage:" in r.stdout and r.stderr.strip() == "False", (cmd, r.stderr)
+
+
+def test_the_readme_lists_every_command_and_stays_short():
+    import re
+    from pathlib import Path
+
+    from sprintblur.cli import build_parser
+
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    listed = set(re.findall(r"^\| `sprintblur (\w+)", readme, flags=re.M))
+    sub = next(a for a in build_parser()._actions if a.__class__.__name__ == "_SubParsersAction")
+    assert listed == set(sub.choices), (sorted(listed), sorted(sub.choices))
+    assert len(readme.splitlines()) <= 200
