@@ -44,7 +44,8 @@ def one_core(rate=1.0, path=None, drain_s=0.01):
     (process time, so other load on the machine inflates it only through shared caches)."""
     import numpy as np
 
-    from sprintblur.live.stream import StreamJob, iter_lvx_packets
+    from sprintblur.io.lvx import iter_lvx_packets
+    from sprintblur.live.stream import StreamJob
     from sprintblur.livox_sdk.protocol import interval_for, parse_data_packet
     from sprintblur.sim import default_recording
 

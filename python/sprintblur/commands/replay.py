@@ -28,7 +28,7 @@ def register(sub) -> None:
 
 
 def _packets(path, limit):
-    from ..live.stream import iter_lvx_packets
+    from ..io.lvx import iter_lvx_packets
 
     for i, (raw, ns, _dev) in enumerate(iter_lvx_packets(path)):
         if limit is not None and i >= limit:

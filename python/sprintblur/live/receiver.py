@@ -24,7 +24,7 @@ import numpy as np
 from ..io.lvx import DeviceInfo
 from ..io.writers import FORMATS
 from ..livox_sdk import protocol as P
-from .lvx_stream import LvxStreamWriter
+from ..io.lvx import LvxStreamWriter
 from .stream import RESTART_BACK_NS, RESTART_GAP_NS, StreamConfig, StreamJob
 
 RECORDING_NAME = "recording.lvx"

@@ -394,25 +394,6 @@ class StreamJob:
         return cols
 
 
-def iter_lvx_packets(path):
-    """(packet bytes without the device index, timestamp ns, devices) of an LVX v1.1 file in file
-    order; a last frame cut short (a recording that was killed) gives its whole packages."""
-    import mmap
-
-    from ..io import livox_points as lp
-    from ..io.lvx import index_lvx
-
-    index = index_lvx(path, allow_truncated=True)
-    if index.generation != 1:
-        raise ValueError(f"{path}: only LVX v1.1 packages are Livox SDK v1 data packets")
-    if len(index.package_offset) == 0:
-        return
-    with open(path, "rb") as f, mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as mm:
-        for off, dt, ns in zip(index.package_offset.tolist(), index.package_header["data_type"].tolist(),
-                               index.package_ns.tolist()):
-            yield mm[off + 1:off + lp.package_size(dt)], ns, index.devices
-
-
 def run_lvx(path, config: Optional[StreamConfig] = None, on_frame=None, interval_ns: Optional[int] = None,
             batch: int = 125):
     """The streaming job over a recorded LVX file, packets in file order (what ``live`` kept), fed
@@ -424,6 +405,8 @@ def run_lvx(path, config: Optional[StreamConfig] = None, on_frame=None, interval
 
     def step(dt):
         return interval_ns or interval_for(dt, device_type)
+
+    from ..io.lvx import iter_lvx_packets
 
     for raw, _ns, devices in iter_lvx_packets(path):
         device_type = devices[0]["type_code"] if devices else None

@@ -429,3 +429,18 @@ def iter_lvx(path, *, chunk_frames: int = 20, point_interval_ns=None, imu=True, 
             chunk = _decode(f, index, np.arange(first[a], first[b]), origin, point_interval_ns, imu, limits)
             f.release(index.package_offset[first[b]] if first[b] < len(index.package_offset) else None)
             yield chunk
+
+
+def iter_lvx_packets(path):
+    """(packet bytes without the device index, timestamp ns, devices) of an LVX v1.1 file in file
+    order: the Livox SDK data packets it recorded (a last frame cut short, as a recording that was
+    killed leaves it, gives its whole packages)."""
+    index = index_lvx(path, allow_truncated=True)
+    if index.generation != 1:
+        raise ValueError(f"{path}: only LVX v1.1 packages are Livox SDK v1 data packets")
+    if len(index.package_offset) == 0:
+        return
+    with open(path, "rb") as f, mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as mm:
+        for off, dt, ns in zip(index.package_offset.tolist(), index.package_header["data_type"].tolist(),
+                               index.package_ns.tolist()):
+            yield mm[off + 1:off + lp.package_size(dt)], ns, index.devices

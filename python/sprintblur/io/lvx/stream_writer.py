@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import os
 
-from ..io.lvx import records as lvxfmt
-from ..io.lvx import DeviceInfo
+from . import records as lvxfmt
+from .records import DeviceInfo
 
 
 class LvxStreamWriter:
