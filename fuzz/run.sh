@@ -64,8 +64,10 @@ for fam in "${families[@]}"; do
         "$(( ${execs:-0} / (secs > 0 ? secs : 1) ))" "${cov:-cov ?}"
     if [[ $rc -ne 0 ]]; then
         status=1
-        if ! grep -q "Test unit written to" "$out/logs/$fam.log"; then
-            # No artifact: the process died (a signal, a stack overflow); keep what it was reading.
+        # Died of a signal of its own (SIGSEGV, SIGABRT, SIGBUS, SIGFPE, SIGILL, SIGSYS) with no
+        # artifact (a stack overflow, an abort): keep what it was reading. Not when it was stopped
+        # from outside (SIGHUP, SIGINT, SIGKILL, SIGTERM) or timed out.
+        if [[ $rc =~ ^(132|134|135|136|139|159)$ ]] && ! grep -q "Test unit written to" "$out/logs/$fam.log"; then
             left=$(find "$scratch" -type f | head -1)
             if [[ -n $left ]]; then
                 keep=$out/findings/$fam-crash-$(sha1sum "$left" | cut -c1-16)
