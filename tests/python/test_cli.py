@@ -143,7 +143,14 @@ def test_bad_inputs_exit_2_with_one_line(tmp_path, capsys):
         (["info", str(tmp_path / "missing.lvx")], "no such file"),
         (["demo", "--out", str(tmp_path / "file.txt")], "not a folder"),
     ]
+    try:
+        import torch  # noqa: F401
+        has_torch = True
+    except ImportError:
+        has_torch = False
     for argv, word in cases:
+        if argv[0] == "train" and not has_torch:
+            word = "needs PyTorch"      # training's options are checked by its configuration, which needs torch
         _one_line_exit_2(capsys, argv, word)
     assert not (tmp_path / "o").exists()
     assert (tmp_path / "file.txt").read_text() == "a file"

@@ -21,6 +21,13 @@ from sprintblur.recognition.train import TrainConfig, atomic_save, train
 
 REPO = Path(__file__).resolve().parents[2]
 DATA = Path(os.environ.get("SPRINTBLUR_MODELNET", REPO.parent / "shared" / "data" / "modelnet40_5class"))
+
+
+def _data() -> Path:
+    """The five-class ModelNet folder; the test is skipped where it is absent."""
+    if not DATA.is_dir():
+        pytest.skip(f"the ModelNet data is not at {DATA} (set SPRINTBLUR_MODELNET)")
+    return DATA
 COUNTS = {"train": {"person": 88, "car": 197, "airplane": 626, "bottle": 335, "table": 392},
           "test": {"person": 20, "car": 100, "airplane": 100, "bottle": 100, "table": 100}}
 
@@ -34,7 +41,7 @@ def test_split(modelnet5_test):
 
 @pytest.mark.parametrize("split", ["train", "test"])
 def test_loader_counts_per_class_and_split(split):
-    s = rdata.load_split(DATA, split)
+    s = rdata.load_split(_data(), split)
     assert s.counts() == COUNTS[split]
     assert s.points.shape == (sum(COUNTS[split].values()), 1024, 3) and s.points.dtype == np.float32
     r = np.linalg.norm(s.points - s.points.mean(axis=1, keepdims=True), axis=2).max(axis=1)
@@ -42,7 +49,7 @@ def test_loader_counts_per_class_and_split(split):
 
 
 def test_loader_takes_the_path_from_the_environment(monkeypatch):
-    monkeypatch.setenv(rdata.ENV_VAR, str(DATA))
+    monkeypatch.setenv(rdata.ENV_VAR, str(_data()))
     assert len(rdata.list_files(None, "test")) == 420
     monkeypatch.delenv(rdata.ENV_VAR)
     with pytest.raises(ValueError, match="SPRINTBLUR_MODELNET"):
@@ -90,7 +97,7 @@ def test_loader_rejects_bad_input(tmp_path):
     with pytest.raises(ValueError, match="missing"):
         rdata.load_split(tmp_path, "test")
     with pytest.raises(ValueError, match="split"):
-        rdata.load_split(DATA, "validation")
+        rdata.load_split(_data(), "validation")
     bad = tmp_path / "bad.off"
     bad.write_text("PLY\n")
     with pytest.raises(ValueError, match="OFF"):
@@ -105,7 +112,7 @@ def test_loader_rejects_bad_input(tmp_path):
 
 def test_augmentation_keeps_shape_and_stays_in_range():
     rng = np.random.default_rng(0)
-    x = rdata.load_split(DATA, "test").points[:8]
+    x = rdata.load_split(_data(), "test").points[:8]
     y = rdata.augment(x, rng)
     assert y.shape == x.shape and not np.shares_memory(x, y)
     assert np.abs(y).max() <= 1.25 + 0.1 + 1e-5
@@ -250,7 +257,7 @@ def test_short_training_run_lowers_the_loss(test_split):
 @pytest.mark.slow
 def test_training_checkpoints_and_resumes(tmp_path):
     # Two classes keep the per-epoch test pass short.
-    cfg = TrainConfig(data=str(DATA), out=str(tmp_path / "run"), epochs=1, max_steps_per_epoch=2, seed=1,
+    cfg = TrainConfig(data=str(_data()), out=str(tmp_path / "run"), epochs=1, max_steps_per_epoch=2, seed=1,
                       batch_size=8, classes=("person", "bottle"))
     r1 = train(cfg, log=lambda s: None)
     assert r1["epochs_done"] == 1 and (tmp_path / "run" / "last.pt").exists() and (tmp_path / "run" / "best.pt").exists()
@@ -273,7 +280,7 @@ def test_training_checkpoints_and_resumes(tmp_path):
         assert classes == ("person", "bottle") and model(torch.rand(2, 1024, 3)).shape == (2, 2)
     assert export_weights(tmp_path / "run" / "last.pt", tmp_path / "l.pt")["epoch"] == 2
     with pytest.raises(ValueError, match="batch_size"):
-        train(TrainConfig(data=str(DATA), out=str(tmp_path / "x"), batch_size=1))
+        train(TrainConfig(data=str(_data()), out=str(tmp_path / "x"), batch_size=1))
 
 
 def test_atomic_save_leaves_the_old_file_on_failure(tmp_path):
@@ -412,7 +419,7 @@ def test_tables_have_our_and_the_papers_figures(frames_result, tmp_path):
 def test_cli_evaluate_modelnet_and_frames(tmp_path, capsys, test_split):
     from sprintblur.cli import main
 
-    assert main(["evaluate", "--modelnet", str(DATA)]) == 0
+    assert main(["evaluate", "--modelnet", str(_data())]) == 0
     out = capsys.readouterr().out
     assert "420 shapes" in out and "person" in out
     persons = test_split.points[test_split.labels == CLASSES.index("person")][:4]

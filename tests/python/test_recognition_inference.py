@@ -16,6 +16,13 @@ from sprintblur.recognition.model import CLASSES, PointNet2SSG
 
 REPO = Path(__file__).resolve().parents[2]
 DATA = Path(os.environ.get("SPRINTBLUR_MODELNET", REPO.parent / "shared" / "data" / "modelnet40_5class"))
+
+
+def _data() -> Path:
+    """The five-class ModelNet folder; the test is skipped where it is absent."""
+    if not DATA.is_dir():
+        pytest.skip(f"the ModelNet data is not at {DATA} (set SPRINTBLUR_MODELNET)")
+    return DATA
 PROB_TOL = 1e-5
 
 
@@ -26,7 +33,7 @@ def shipped():
 
 @pytest.fixture(scope="module")
 def modelnet_batch():
-    split = rdata.load_split(DATA, "test")
+    split = rdata.load_split(_data(), "test")
     rng = np.random.default_rng(3)
     picks = np.concatenate([rng.choice(np.flatnonzero(split.labels == c), 6, replace=False)
                             for c in range(len(CLASSES))])

@@ -4,6 +4,14 @@ from __future__ import annotations
 from .inputs import InputOptions, check_input_file  # noqa: F401  (check_input_file: the commands' own)
 
 
+def require_torch(command: str) -> None:
+    """A clear refusal where PyTorch (the recognition extra) is not installed."""
+    try:
+        import torch  # noqa: F401  (what the command goes on to use)
+    except ImportError:
+        raise ValueError(f"sprintblur {command} needs PyTorch: pip install 'sprintblur[recognition]'") from None
+
+
 # Formats read chunk by chunk from the file (the others are read whole anyway).
 PIECEWISE_FORMATS = ("lvx", "lvx2", "las", "livox_csv", "rosbag")
 

@@ -93,10 +93,14 @@ def _check(args) -> None:
 
 
 def run(args) -> int:
+    from ._common import require_torch
+
+    _check(args)
+    frames = _load_npz_frames(args.frames) if args.frames else None   # a bad file refused before the model
+    require_torch("evaluate")
     from ..recognition import evaluate as ev
     from ..recognition import tables
 
-    _check(args)
     if args.measures:
         from ..io.atomic import output_folder
         from ..recognition.measures import run_all
@@ -116,8 +120,7 @@ def run(args) -> int:
         for c, a in rep["per_class"].items():
             print(f"  {c:10s} {100 * a:6.2f} %")
         return 0
-    if args.frames:
-        frames = _load_npz_frames(args.frames)
+    if frames is not None:
         result = ev.evaluate_methods(frames, model, classes, repeats=args.repeats, seed=args.seed, up=args.up)
     else:
         from ..config import ChainConfig

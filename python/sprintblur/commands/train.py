@@ -84,6 +84,9 @@ def _centers(text: str) -> tuple:
 
 
 def run(args) -> int:
+    from ._common import require_torch
+
+    require_torch("train")
     from ..recognition.train import TrainConfig, train
 
     cfg = TrainConfig(classes=_classes(args.classes), views=args.views, centers=_centers(args.centers),
