@@ -12,20 +12,16 @@ def require_torch(command: str) -> None:
         raise ValueError(f"sprintblur {command} needs PyTorch: pip install 'sprintblur[recognition]'") from None
 
 
-# Formats read chunk by chunk from the file (the others are read whole anyway).
-PIECEWISE_FORMATS = ("lvx", "lvx2", "las", "livox_csv", "rosbag")
-
-
 def load_and_run(args, methods):
     """The Study of the runner of the recording a command names (its parsed arguments or an
     ``InputOptions``), with ``methods``. A recording the runner is to be found in, in a format read
     chunk by chunk, is read in pieces: memory does not grow with its length."""
-    from ..io.read import detect_format
+    from ..io.read import STREAMED_FORMATS, detect_format
     from ..study import run_study
 
     opts = args if isinstance(args, InputOptions) else InputOptions.from_args(args)
     fmt = opts.format or detect_format(opts.path)
-    chunked = opts.extract and fmt in PIECEWISE_FORMATS
+    chunked = opts.extract and fmt in STREAMED_FORMATS   # read chunk by chunk
     pieces = _track_pieces(opts, fmt, chunked)
     kw = dict(methods=methods, config=opts.chain, extraction=opts.extraction(),
               check_plausible=opts.check_plausible)

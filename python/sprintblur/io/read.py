@@ -119,6 +119,12 @@ def read(path, format: str | None = None, **options) -> PointRecording:
     return rec
 
 
+# The formats read piece by piece: the module and function of each.
+_STREAMED = {"lvx": ("lvx", "iter_lvx"), "lvx2": ("lvx", "iter_lvx2"), "las": ("las", "iter_las"),
+             "livox_csv": ("livox_csv", "iter_livox_csv"), "rosbag": ("rosbag", "iter_bag_recordings")}
+STREAMED_FORMATS = tuple(_STREAMED)
+
+
 def iter_chunks(path, format: str | None = None, *, chunk_points: int = 1_000_000, **options):
     """Yield the file as consecutive PointRecordings of about ``chunk_points`` points.
 
@@ -129,12 +135,10 @@ def iter_chunks(path, format: str | None = None, *, chunk_points: int = 1_000_00
     path = os.fspath(path)
     fmt = format or detect_format(path)
     chunk_points = _options.count("chunk_points", chunk_points, allow_none=False, minimum=1)
-    streamed = {"lvx": ("lvx", "iter_lvx"), "lvx2": ("lvx", "iter_lvx2"), "las": ("las", "iter_las"),
-                "livox_csv": ("livox_csv", "iter_livox_csv"), "rosbag": ("rosbag", "iter_bag_recordings")}
-    if fmt in streamed:
+    if fmt in _STREAMED:
         import importlib
 
-        fn = getattr(importlib.import_module(f".{streamed[fmt][0]}", __package__), streamed[fmt][1])
+        fn = getattr(importlib.import_module(f".{_STREAMED[fmt][0]}", __package__), _STREAMED[fmt][1])
         _check_options(path, fmt, fn, options, extra=_BUDGET)
         options = _budget(options)
     if fmt == "lvx":
