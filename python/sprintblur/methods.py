@@ -8,11 +8,13 @@ window not yet emitted.
 """
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
 
+from . import filters
 from .deskew import deskew_frames
 from .head import head_track, lateral_vertical_thresholds
 from .motion import centroid_track
@@ -80,8 +82,6 @@ def _sor_only(w, idx):
 
 def _corrected(w, idx, limited: bool):
     """The centroid inside the sphere r_t (the previous method), limited by y_t, z_t (proposed)."""
-    from . import filters
-
     e = w.estimate
     inf = np.full(len(idx), np.inf)
     y_t, z_t = (e.y_t[idx], e.z_t[idx]) if limited else (inf, inf)
@@ -90,10 +90,6 @@ def _corrected(w, idx, limited: bool):
 
 
 def _deskewed(w, idx, then_proposed: bool):
-    import time
-
-    from . import filters
-
     t0 = time.perf_counter()
     desk = deskew_window(w)
     timings = {"deskew": time.perf_counter() - t0}

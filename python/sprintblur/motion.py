@@ -67,7 +67,6 @@ def frame_displacement(centroids, t_ref) -> Displacement:
     return Displacement(0.5 * (t[1:] + t[:-1]), np.diff(c, axis=0))
 
 
-sprint_distance = sprint_model.distance      # the name this module's callers know
 
 
 @dataclass(frozen=True)

@@ -32,7 +32,6 @@ from .config import ChainConfig
 from .frames import split_frames
 from .methods import METHODS, REGISTRY, method as method_entry
 from .head import head_track, lateral_vertical_thresholds
-from .methods import deskewed_parameters  # noqa: F401  (the name callers know here)
 from .motion import (Displacement, DisplacementCurve, centroid_track, fit_displacement_curve, fit_sprint_curve,
                      frame_displacement, radius_per_frame)
 

@@ -9,7 +9,7 @@ from sprintblur import _core
 from sprintblur.config import ChainConfig, METHODS
 from sprintblur.deskew import deskew_frames, fit_body_track
 from sprintblur.frames import Frame
-from sprintblur.motion import sprint_distance
+from sprintblur.sprint_model import distance as sprint_distance
 from sprintblur.pipeline import process_frames, process_sequence
 
 D = 0.05  # frame duration

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from sprintblur.motion import (centroid_track, fit_displacement_curve, frame_displacement, radius_per_frame,
-                               sprint_distance)
+from sprintblur.motion import centroid_track, fit_displacement_curve, frame_displacement, radius_per_frame
+from sprintblur.sprint_model import distance as sprint_distance
 
 
 def sprint_track(v_max=10.0, tau=1.2, t_start=0.1, n=106, d=0.05, noise=0.0, seed=0):
