@@ -14,12 +14,13 @@ the order they arrived), and both write the same frames.
   sensor that stopped and restarted): open frames are closed, the runner's track starts again.
 * Background: voxel occupancy over the first ``background_s`` seconds (the runner in the blocks,
   before the start), in windows of ``background_window``; a voxel occupied in at least
-  ``static_fraction`` of them is static scene. Frames of that period are held and processed once
-  the model exists.
+  ``static_fraction`` of them is static scene (``sprintblur.background``, with cells of the
+  sensor's view for the far scene). Frames of that period are held and processed once the model
+  exists.
 * Runner: per frame, the points outside the static voxels (and inside the lane box, if any) are
   split into Euclidean clusters (the C++ core, over the occupied cells of a fifth of the
-  tolerance: ``cell_clusters``) and followed with the constant-velocity prediction of
-  ``sprintblur.extraction``.
+  tolerance: ``extraction.cell_clusters``) and followed with the constant-velocity prediction of
+  ``extraction.follow_runner``, the file path's.
 * Chain: SOR per frame (k = 10, l = 2.0) as each frame closes; then, over the last
   ``window_frames`` runner frames, the file path's own steps: ``pipeline.estimate_motion`` (r_t
   from the displacement curve, fitted from the last window's parameters; y_t, z_t from the head
