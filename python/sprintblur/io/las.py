@@ -153,9 +153,10 @@ def check_header(path):
     if head[104] & 0xC0:
         table, n_chunks = _check_chunk_table(path, size, head, point_offset)
         if laszip is not None:
-            _check_laszip_items(path, head, laszip)
-            _check_chunked_count(path, head, laszip, n_chunks)
-            _check_layered_chunks(path, head, point_offset, table, laszip)
+            desc = _laszip_description(path, laszip)
+            _check_laszip_items(path, head, desc)
+            _check_chunked_count(path, head, desc, n_chunks)
+            _check_layered_chunks(path, head, point_offset, table, desc)
 
 
 def _announced_points(head: bytes) -> int:
@@ -173,18 +174,24 @@ _ITEM_BYTES = {6: 20, 7: 8, 8: 6, 9: 29, 10: 30, 11: 6, 12: 8, 13: 29}
 _EXTRA_BYTE_ITEMS = (0, 14)
 
 
-def _check_laszip_items(path, head, laszip: bytes):
-    """The LAZ description's items must make up the header's point record. The backend sizes its
-    buffers as chunk points times the items' bytes: a crafted item size (63,251 bytes for a 20-byte
-    POINT10) made a 766-byte file allocate 3.1 GB in the chunked reader."""
+def _laszip_description(path, laszip: bytes):
+    """(compressor, chunk size, [(item type, bytes a point)]) of the laszip VLR's payload."""
     if len(laszip) < 34:
         raise ValueError(f"{path}: LAZ description (laszip VLR) truncated ({len(laszip)} bytes)")
+    compressor, chunk_size = struct.unpack_from("<H", laszip, 0)[0], struct.unpack_from("<I", laszip, 12)[0]
     n_items = struct.unpack_from("<H", laszip, 32)[0]
     if len(laszip) < 34 + 6 * n_items:
         raise ValueError(f"{path}: LAZ description announces {n_items} items in {len(laszip)} bytes")
+    items = [struct.unpack_from("<HH", laszip, 34 + 6 * k) for k in range(n_items)]
+    return compressor, chunk_size, items
+
+
+def _check_laszip_items(path, head, desc):
+    """The LAZ description's items must make up the header's point record. The backend sizes its
+    buffers as chunk points times the items' bytes: a crafted item size (63,251 bytes for a 20-byte
+    POINT10) made a 766-byte file allocate 3.1 GB in the chunked reader."""
     record, total = struct.unpack_from("<H", head, 105)[0], 0
-    for k in range(n_items):
-        kind, isize, _version = struct.unpack_from("<HHH", laszip, 34 + 6 * k)
+    for k, (kind, isize) in enumerate(desc[2]):
         want = _ITEM_BYTES.get(kind)
         if want is None and kind not in _EXTRA_BYTE_ITEMS:
             raise ValueError(f"{path}: LAZ item {k} has an unknown type {kind}")
@@ -197,10 +204,10 @@ def _check_laszip_items(path, head, laszip: bytes):
                          f"{record}")
 
 
-def _check_chunked_count(path, head, laszip: bytes, n_chunks: int):
+def _check_chunked_count(path, head, desc, n_chunks: int):
     """Chunks of a fixed size hold at most chunk size x chunk count points: a header announcing more
     is refused before a reader allocates by it."""
-    compressor, chunk_size = struct.unpack_from("<H", laszip, 0)[0], struct.unpack_from("<I", laszip, 12)[0]
+    compressor, chunk_size, _ = desc
     if compressor not in (2, 3) or chunk_size == 0xFFFFFFFF:
         return   # point-wise, or chunks of their own sizes (walked below for the layered ones)
     n_points = _announced_points(head)
@@ -256,23 +263,19 @@ def _check_chunk_table(path, size, head, point_offset):
 _LAYERS = {10: 9, 11: 1, 12: 2, 13: 1}
 
 
-def _check_layered_chunks(path, head, point_offset, table, laszip: bytes):
+def _check_layered_chunks(path, head, point_offset, table, desc):
     """Walk the chunks of a layered LAZ (point formats 6-10): each announces its point count and the
     byte size of every layer, which the LAZ backend allocates before decoding. Sizes the point
     data cannot hold are refused here."""
-    if len(laszip) < 34:
-        raise ValueError(f"{path}: LAZ description (laszip VLR) truncated ({len(laszip)} bytes)")
-    compressor, chunk_size = struct.unpack_from("<H", laszip, 0)[0], struct.unpack_from("<I", laszip, 12)[0]
-    n_items = struct.unpack_from("<H", laszip, 32)[0]
+    compressor, chunk_size, items = desc
     # The backend allocates a chunk's points at once (and aborts the process on a capacity
     # overflow); writers use 50,000.
     if compressor in (2, 3) and chunk_size != 0xFFFFFFFF and not 1 <= chunk_size <= MAX_CHUNK_POINTS:
         raise ValueError(f"{path}: LAZ chunk size {chunk_size} points outside 1-{MAX_CHUNK_POINTS}")
-    if compressor != 3 or len(laszip) < 34 + 6 * n_items:
+    if compressor != 3:
         return   # point-wise compression: no per-chunk sizes to check
     layers, raw_size = 0, 0
-    for k in range(n_items):
-        kind, isize, _ = struct.unpack_from("<HHH", laszip, 34 + 6 * k)
+    for kind, isize in items:
         raw_size += isize
         if kind == 14:
             layers += isize
