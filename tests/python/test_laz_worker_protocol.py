@@ -91,6 +91,11 @@ MALFORMED = {
                                                           "shape": [-2]}])), "not a count"),
     "bool dimension": (_frame(_points_header(rows=True)), "the point count is True, not a count"),
     "absurd point count": (_frame(_points_header(rows=1 << 60)), "1,152,921,504,606,846,976 points, more than"),
+    "metadata too wide": (_frame(_points_header(metadata={"format": "laz"}, metadata_keys=["format", "m"],
+                                                arrays=_points_header()["arrays"] + [
+                                                    {"part": "metadata", "name": "m", "dtype": "<i4",
+                                                     "shape": [2, 33]}]), _payload()),
+                          "metadata 'm' has shape [2, 33], expected [2]"),
     "unknown column": (_frame(_points_header(arrays=[{"part": "column", "name": "__class__", "dtype": "<f8",
                                                       "shape": [2]}])), "unknown column '__class__'"),
     "truncated data": (_frame(_points_header(), _payload()[:-5]), "'times' ends after 11 of 16 bytes"),
@@ -170,7 +175,8 @@ def test_a_recording_round_trips_through_the_framing():
     rng = np.random.default_rng(5)
     n = 30_000     # more than a pipe holds at once
     meta = {"format": "laz", "scales": [1e-4, 1e-4, 1e-4], "intensity": rng.integers(0, 1 << 16, n).astype(np.uint16),
-            "time_source": None, "frame": np.arange(n, dtype=np.int64), "las_version": "1.4", "flag": np.ones(n, bool)}
+            "time_source": None, "frame": np.arange(n, dtype=np.int64), "las_version": "1.4", "flag": np.ones(n, bool),
+            "extra3": rng.integers(0, 9, (n, 3)).astype(np.int32)}
     rec = PointRecording(rng.normal(size=(n, 3)), np.sort(rng.uniform(0, 2, n)), reflectivity=rng.integers(0, 255, n),
                          tag=rng.integers(0, 4, n), return_index=rng.integers(0, 2, n), metadata=meta)
     kind, got, panicked = _through_a_pipe(lambda f: laz_worker.write_reply(f, "chunk", rec, True),
@@ -231,3 +237,42 @@ def test_nothing_is_pickled():
     import inspect
 
     assert "pickle" not in inspect.getsource(las) and "pickle" not in inspect.getsource(laz_worker)
+
+
+def test_a_worker_whose_reply_is_refused_part_way_is_stopped_not_waited_for(good_laz, fresh_workers,
+                                                                             worker_replying, monkeypatch):
+    """A refused reply larger than the pipe: the worker is blocked writing the rest and would never
+    see the end of its requests, so it is killed rather than waited for."""
+    import signal
+
+    stopped = []
+    retire = laz_worker.Worker._retire
+
+    def spy(self, kill=False):
+        retire(self, kill)
+        stopped.append((kill, self.proc.returncode))
+
+    monkeypatch.setattr(laz_worker.Worker, "_retire", spy)
+    bad = _points_header(arrays=[{"part": "column", "name": "points", "dtype": "|O", "shape": [2, 3]}])
+    worker_replying(_frame(bad, b"\0" * (4 << 20)))
+    with pytest.raises(ValueError, match="malformed reply: column 'points' has dtype '|O'"):
+        las.read_las(good_laz)
+    assert stopped == [(True, -signal.SIGKILL)]
+
+
+def test_an_extra_bytes_dimension_of_three_values_reads_as_in_this_process(tmp_path, fresh_workers):
+    import laspy
+
+    rng = np.random.default_rng(4)
+    f = laspy.create(point_format=6, file_version="1.4")
+    f.add_extra_dim(laspy.ExtraBytesParams(name="frame", type="3int32"))
+    n = 30_000                                     # a reply larger than the pipe holds
+    f.x, f.y, f.z = rng.normal(size=n), rng.normal(size=n), rng.normal(size=n)
+    f.frame = rng.integers(0, 100, (n, 3))
+    p = str(tmp_path / "frame3.laz")
+    f.write(p, laz_backend=laspy.LazBackend.Lazrs)
+    ref = las.read_here(las._laspy(), p, None, las.resolve(None))
+    got = las.read_las(p)
+    assert got.metadata["frame"].shape == (n, 3)
+    np.testing.assert_array_equal(got.metadata["frame"], ref.metadata["frame"])
+    np.testing.assert_array_equal(got.points, ref.points)

@@ -29,6 +29,7 @@ from .recording import OPTIONAL_FIELDS, PointRecording
 _HEADER_MAX = 1 << 20              # bytes of JSON in one frame (a reply's metadata is a few hundred)
 _MESSAGE_MAX = 1 << 16             # characters of an error message sent back
 _ARRAYS_MAX = 32
+_METADATA_WIDTH_MAX = 32           # values a point in one metadata array
 # Little-endian (or byte-sized) numbers only: no object, string or structured dtypes.
 _DTYPES = frozenset({"|b1", "|i1", "|u1", "<i2", "<u2", "<i4", "<u4", "<i8", "<u8", "<f4", "<f8"})
 _COLUMNS = ("points", "times", *OPTIONAL_FIELDS)
@@ -97,7 +98,11 @@ def _read_array(f, entry, rows: int, part: str, name: str) -> np.ndarray:
         raise Malformed(f"{part} {name!r} has dtype {_shown(dtype)}, not one of {', '.join(sorted(_DTYPES))}")
     shape = entry.get("shape")
     want = [rows, 3] if (part, name) == ("column", "points") else [rows]
-    if not isinstance(shape, list) or [_count(s, f"a dimension of {part} {name!r}") for s in shape] != want:
+    got = [_count(s, f"a dimension of {part} {name!r}") for s in shape] if isinstance(shape, list) else None
+    # A metadata array may hold a few values a point (an extra-bytes dimension of 2 or 3 elements).
+    if part == "metadata" and got is not None and len(got) == 2 and 1 <= got[1] <= _METADATA_WIDTH_MAX:
+        want = [rows, got[1]]
+    if got != want:
         raise Malformed(f"{part} {name!r} has shape {_shown(shape)}, expected {want}")
     a = np.empty(want, np.dtype(dtype))
     view, got = memoryview(a.reshape(-1).view(np.uint8)), 0
@@ -219,11 +224,14 @@ class Worker:
         with self._lock:
             self._idle.append(self)
 
-    def _retire(self):
+    def _retire(self, kill: bool = False):
+        """Let the worker go: it ends at the end of its requests; ``kill`` ends it at once (one whose
+        reply was refused part-way may be blocked writing the rest, and would never read the end)."""
         with contextlib.suppress(OSError, ValueError):
             self.proc.stdin.close()
-        with contextlib.suppress(Exception):
-            self.proc.wait(timeout=10)
+        if not kill:
+            with contextlib.suppress(Exception):
+                self.proc.wait(timeout=10)
         if self.proc.poll() is None:
             self.proc.kill()
             self.proc.wait()
@@ -233,7 +241,9 @@ class Worker:
             _write_frame(self.proc.stdin, request)
             reply = read_reply(self.proc.stdout, max_rows)
         except Malformed as e:
-            self._retire()
+            # A cut frame: the worker died or is dying (its returncode says which); any other
+            # refusal: it is still writing, and is stopped.
+            self._retire(kill=not isinstance(e, Truncated))
             if not (isinstance(e, Truncated) and self.proc.returncode):   # else it died while writing
                 raise ValueError(f"{path}: cannot read LAZ (the LAZ worker sent a malformed reply: {e})") from None
             self._crashed(path)
