@@ -19,7 +19,7 @@ import time
 def offline():
     from sprintblur.commands._common import ChainConfig  # noqa: F401
     from sprintblur.io.read import read
-    from sprintblur.live.stream import run_lvx
+    from sprintblur.replay import run_lvx
     from sprintblur.mounting import recording_to_track
     from sprintblur.study import run_study
     from sprintblur.sim import default_recording

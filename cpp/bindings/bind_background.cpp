@@ -71,7 +71,8 @@ void bind_background(py::module_& m) {
       .def_property_readonly("voxels", &VoxelOccupancy::voxels)
       .def(
           "static_mask",
-          [](const VoxelOccupancy& self, const py::object& points_obj, const py::object& fraction) {
+          [](const VoxelOccupancy& self, const py::object& points_obj, const py::object& fraction,
+             int neighbour_axis) {
             const PointsArray points = points_arg(points_obj, "points");
             const sprintblur::CloudView cloud = view_points(points);
             const double f = real_arg(fraction, "static_fraction");
@@ -79,11 +80,12 @@ void bind_background(py::module_& m) {
             auto* o = reinterpret_cast<std::uint8_t*>(out.mutable_data());
             {
               py::gil_scoped_release release;
-              self.static_mask(cloud, f, o);
+              self.static_mask(cloud, f, o, neighbour_axis);
             }
             return out;
           },
-          py::arg("points"), py::arg("static_fraction"))
+          py::arg("points"), py::arg("static_fraction"), py::arg("neighbour_axis") = -1,
+          "True where the point's voxel is static; neighbour_axis 0-2: or a voxel next to it along that axis")
       .def(
           "window_counts",
           [](const VoxelOccupancy& self, const py::object& points_obj) {

@@ -147,13 +147,33 @@ void VoxelOccupancy::window_counts(CloudView cloud, std::uint32_t* out) const {
   for_each_count(cloud, [&](std::size_t i, std::uint32_t count) { out[i] = count; });
 }
 
-void VoxelOccupancy::static_mask(CloudView cloud, double fraction, std::uint8_t* out) const {
+void VoxelOccupancy::static_mask(CloudView cloud, double fraction, std::uint8_t* out, int neighbour_axis) const {
   if (!std::isfinite(fraction)) throw std::invalid_argument("static_fraction must be finite");
+  if (neighbour_axis < -1 || neighbour_axis > 2)
+    throw std::invalid_argument("neighbour_axis must be -1, 0, 1 or 2, got " + std::to_string(neighbour_axis));
   check_cells(cloud);
   std::lock_guard<std::mutex> lock(mutex_);
   // numpy's `count >= fraction * n_windows`: an integer against a double, compared as doubles.
   const double need = fraction * static_cast<double>(runs_);
+  auto is_static = [&](const std::int64_t key[3]) {
+    const std::uint32_t id = table_[slot_of(key)].id;
+    return id != kNoVoxel && static_cast<double>(count_[id]) >= need;
+  };
   for_each_count(cloud, [&](std::size_t i, std::uint32_t count) { out[i] = static_cast<double>(count) >= need ? 1 : 0; });
+  if (neighbour_axis < 0) return;
+  for (std::size_t i = 0; i < cloud.size; ++i) {
+    if (out[i]) continue;
+    const double* p = cloud.point(i);
+    std::int64_t key[3];
+    for (int a = 0; a < 3; ++a) key[a] = static_cast<std::int64_t>(fast_floor(p[a] / size_));
+    key[neighbour_axis] -= 1;
+    if (is_static(key)) {
+      out[i] = 1;
+      continue;
+    }
+    key[neighbour_axis] += 2;
+    out[i] = is_static(key) ? 1 : 0;
+  }
 }
 
 }  // namespace sprintblur

@@ -26,6 +26,7 @@ _LAZY = {
     "write_report": ("sprintblur.report", "write_report"),
     "analyze_sprint": ("sprintblur.sprint", "analyze_sprint"),
     "run_study": ("sprintblur.study", "run_study"),
+    "Source": ("sprintblur.study", "Source"),
 }
 
 

@@ -1,116 +1,80 @@
-"""The live job's model of the static scene: occupancy over time windows in two grids, voxels in
-track axes and cells of the sensor's view, learnt from the first seconds of a stream as its packets
-arrive (``OccupancyLearner``) and looked up per frame (``BackgroundModel``).
+"""The static scene, one model for both feeders: how many time windows each cell is occupied in
+(the C++ core's ``VoxelOccupancy``). A cell seen in at least ``static_fraction`` of the windows
+holding points is background (track, fences, stands); a runner passes through a cell within a
+window or two.
 
-Cell keys pack three signed cell coordinates into one int64 (21 bits each, offset so that they
-are >= 1); a cell outside that range is marked not ``ok`` and never matches.
+* The file path (``background_mask``, ``occupancy``) counts voxels in track axes, the stream
+  added in order, whole or in pieces.
+* The live job (``OccupancyLearner`` -> ``BackgroundModel``) learns from the first seconds of a
+  stream as its packets arrive, reordered within the lateness: each window's points are kept
+  until the window is past, then counted in at once, so a window counts once whatever the
+  order of its packets. It adds a second grid, cells of the sensor's view (azimuth and
+  elevation by ``angle_deg``, range by the voxel size), for the far scene where the scan is
+  sparse per voxel; there a range bin either side counts too (a surface on a bin boundary).
 """
 from __future__ import annotations
 
 import numpy as np
 
-_KEY_BITS = 21
-_KEY_OFF = 1 << (_KEY_BITS - 1)
+from . import _core
+from ._validation import as_points, as_times
+
+# Cell coordinates the core takes (its coordinate limit): a point beyond, in either grid, is
+# never background and never counted (no sensor sees 1,000 km).
+_LIMIT = 1e7
 
 
-def _cells(points: np.ndarray, size: float):
-    """(N, 3) int64 cells (offset by _KEY_OFF, so >= 1) and whether each fits in the key."""
-    cells = np.floor(points / size)
-    ok = (np.abs(cells) < _KEY_OFF - 1).all(axis=1)
-    return np.where(ok[:, None], cells, 0).astype(np.int64) + _KEY_OFF, ok
+def occupancy(voxel_size: float, window: float, t0: float):
+    """An empty voxel occupancy (track axes): points are added to it in stream order, whole or in
+    pieces, then ``static_mask(points, static_fraction)`` tells the background apart. Windows
+    start at ``t0``."""
+    return _core.VoxelOccupancy(voxel_size, window, t0)
 
 
-def _pack(c):
-    return (c[:, 0] << (2 * _KEY_BITS)) | (c[:, 1] << _KEY_BITS) | c[:, 2]
+def background_mask(points, times, voxel_size=0.15, window=0.5, static_fraction=0.5) -> np.ndarray:
+    """True for points in voxels occupied during at least ``static_fraction`` of the windows.
+
+    Only windows that hold points count, so a gap in the recording (the sensor paused) neither
+    allocates anything nor makes the static scene look transient. Too few windows and a passing
+    runner would fill a large share of them: the window shrinks to a sixth of a short stream.
+    """
+    data, _ = as_points(points)
+    t = as_times(times, data.shape[0])
+    if data.shape[0] == 0:
+        return np.zeros(0, bool)
+    model = occupancy(voxel_size, shrunk_window(window, float(t[-1] - t[0])), float(t[0]))
+    model.add(data, t)
+    return model.static_mask(data, static_fraction)
 
 
-def cell_keys(points: np.ndarray, size: float):
-    c, ok = _cells(points, size)
-    return _pack(c), ok
+def shrunk_window(window: float, span: float) -> float:
+    """The occupancy window of a stream lasting ``span`` s: at most a sixth of it."""
+    return min(window, span / 6.0) if span > 0 else window
 
 
-def _contains(sorted_keys, keys):
-    if sorted_keys.size == 0:
-        return np.zeros(keys.shape, bool)
-    pos = np.clip(np.searchsorted(sorted_keys, keys), 0, sorted_keys.size - 1)
-    return sorted_keys[pos] == keys
+def _view_coordinates(sensor, angle, size):
+    """Points in cells of the sensor's view, as coordinates whose floor is the cell."""
+    rng = np.linalg.norm(sensor, axis=1)
+    az = np.arctan2(sensor[:, 1], sensor[:, 0])
+    el = np.arctan2(sensor[:, 2], np.hypot(sensor[:, 0], sensor[:, 1]))
+    return np.stack([az / angle, el / angle, rng / size], axis=1)
 
 
-def _view_cells(p, angle, size):
-    """Cells of the sensor's view: ``angle`` (rad) of azimuth and elevation by ``size`` of range."""
-    rng = np.linalg.norm(p, axis=1)
-    az = np.arctan2(p[:, 1], p[:, 0])
-    el = np.arctan2(p[:, 2], np.hypot(p[:, 0], p[:, 1]))
-    cells = np.stack([np.floor(az / angle), np.floor(el / angle), np.floor(rng / size)], axis=1)
-    ok = (np.abs(cells) < _KEY_OFF - 1).all(axis=1)
-    return np.where(ok[:, None], cells, 0).astype(np.int64) + _KEY_OFF, ok
-
-
-def _view_keys(p, angle, size):
-    c, ok = _view_cells(p, angle, size)
-    return _pack(c), ok
-
-
-class _CellTable:
-    """Membership of cells in a sorted key set: a dense table over the set's bounding box (one
-    byte a cell, up to ``max_cells``), else a binary search. ``range_dilate``: a cell also counts
-    when its neighbour along the last axis (the range bin) is in the set."""
-
-    def __init__(self, keys, range_dilate=False, max_cells=1 << 26):
-        self.keys = np.asarray(keys, np.int64)
-        self.dilate = range_dilate
-        self.table = None
-        if self.keys.size == 0:
-            return
-        m = (1 << _KEY_BITS) - 1
-        c = np.stack([(self.keys >> (2 * _KEY_BITS)) & m, (self.keys >> _KEY_BITS) & m, self.keys & m], axis=1)
-        self.lo = c.min(axis=0) - (1 if range_dilate else 0)
-        self.dims = c.max(axis=0) + (1 if range_dilate else 0) - self.lo + 1
-        if int(np.prod(self.dims)) > max_cells:
-            return
-        t = np.zeros(tuple(self.dims.tolist()), bool)
-        i = c - self.lo
-        t[i[:, 0], i[:, 1], i[:, 2]] = True
-        if range_dilate:
-            d = t.copy()
-            d[:, :, 1:] |= t[:, :, :-1]
-            d[:, :, :-1] |= t[:, :, 1:]
-            t = d
-        self.table = t
-
-    def contains(self, cells, ok) -> np.ndarray:
-        if self.keys.size == 0:
-            return np.zeros(len(cells), bool)
-        if self.table is None:
-            keys = _pack(cells)
-            hit = _contains(self.keys, keys)
-            if self.dilate:
-                hit |= _contains(self.keys, keys - 1) | _contains(self.keys, keys + 1)
-            return ok & hit
-        i = cells - self.lo
-        inside = ok & ((i >= 0) & (i < self.dims)).all(axis=1)
-        out = np.zeros(len(cells), bool)
-        j = i[inside]
-        out[inside] = self.table[j[:, 0], j[:, 1], j[:, 2]]
-        return out
+def _inside(a):
+    return (np.abs(a) < _LIMIT).all(axis=1)
 
 
 class BackgroundModel:
-    """Static scene from occupancy over time windows, learnt once from the first seconds.
+    """The static scene a stream's first seconds showed (``OccupancyLearner.model``); ``mask``
+    says which points of a frame are background, in either grid."""
 
-    Two grids, a point being background when it falls in a static cell of either: voxels in track
-    axes (``voxel_size``: the ground and everything near) and, for the far scene where the scan is
-    sparse per voxel, cells of the sensor's view (``angle_deg`` of azimuth and elevation, by
-    ``voxel_size`` of range; a range bin either side counts too, for surfaces on a bin boundary).
-    ``static`` / ``static_view``: the sorted keys of the static cells (``OccupancyLearner``).
-    """
+    def __init__(self, voxels, views, voxel_size, angle_deg, static_fraction):
+        self.voxel_size, self.angle, self.static_fraction = voxel_size, np.radians(angle_deg), static_fraction
+        self.voxels, self.views = voxels, views
 
-    def __init__(self, static, static_view, voxel_size, angle_deg: float = 0.25):
-        self.voxel_size, self.angle = voxel_size, np.radians(angle_deg)
-        self.static = np.asarray(static, np.int64)
-        self.static_view = np.asarray(static_view, np.int64)
-        self._voxels = _CellTable(self.static)
-        self._views = _CellTable(self.static_view, range_dilate=True)
+    @property
+    def windows(self) -> int:
+        return int(self.voxels.windows)
 
     @classmethod
     def learn(cls, points_track, points_sensor, times, voxel_size, window, static_fraction,
@@ -121,31 +85,34 @@ class BackgroundModel:
         return learner.model()
 
     def mask(self, points_track, points_sensor) -> np.ndarray:
-        cells, ok = _cells(points_track, self.voxel_size)
-        out = self._voxels.contains(cells, ok)
-        rest = np.flatnonzero(~out)                 # the view grid only for what the voxels left
-        if rest.size and self.static_view.size:
-            # A range bin either side counts too (surfaces on a bin boundary).
-            cells, ok = _view_cells(points_sensor[rest], self.angle, self.voxel_size)
-            out[rest[self._views.contains(cells, ok)]] = True
+        track = np.asarray(points_track, np.float64)
+        ok = _inside(track)
+        out = np.zeros(len(track), bool)
+        out[ok] = self.voxels.static_mask(track[ok], self.static_fraction)
+        rest = np.flatnonzero(ok & ~out)             # the view grid only for what the voxels left
+        if rest.size:
+            view = _view_coordinates(np.asarray(points_sensor, np.float64)[rest], self.angle, self.voxel_size)
+            seen = _inside(view)
+            out[rest[seen]] = self.views.static_mask(view[seen], self.static_fraction, neighbour_axis=2)
         return out
 
 
 class OccupancyLearner:
-    """The background model's occupancy counted as the points arrive: the points of each time
-    window (``window`` s from t = 0) are reduced to the keys of the cells they occupy once the
-    window is past (``reduce_before``), so making the model at the end only merges key sets.
-    A cell is static when occupied in at least ``static_fraction`` of the windows holding points."""
+    """The live job's background model counted as the points arrive: the points of each window
+    (``window`` s from t = 0) are kept until ``reduce_before`` says the window is past, then
+    counted into both grids at once."""
 
     def __init__(self, voxel_size, window, static_fraction, angle_deg: float = 0.25):
         self.voxel_size, self.window, self.static_fraction = voxel_size, window, static_fraction
         self.angle_deg, self.angle = angle_deg, np.radians(angle_deg)
-        self._raw: dict = {}             # window -> [(track, sensor)] not yet reduced
-        self._keys: dict = {}            # window -> [(track keys, view keys)], each unique
+        self._voxels = _core.VoxelOccupancy(voxel_size, window, 0.0)
+        self._views = _core.VoxelOccupancy(1.0, window, 0.0)    # view coordinates are in cells
+        self._raw: dict = {}             # window -> [(track, sensor)] not yet counted
+        self._counted = False
 
     @property
     def empty(self) -> bool:
-        return not self._raw and not self._keys
+        return not self._raw and not self._counted
 
     def add(self, points_track, points_sensor, t) -> None:
         if len(t) == 0:
@@ -159,29 +126,23 @@ class OccupancyLearner:
             self._raw.setdefault(w, []).append((points_track[sel], points_sensor[sel]))
 
     def reduce_before(self, t_done: float) -> None:
-        """Reduce the windows that end by ``t_done`` (later points for them are still taken)."""
-        for w in [w for w in self._raw if (w + 1) * self.window <= t_done]:
-            self._reduce(w)
+        """Count the windows that end by ``t_done`` (later points for one are counted in it, as
+        long as no later window was counted meanwhile)."""
+        for w in sorted(w for w in self._raw if (w + 1) * self.window <= t_done):
+            self._count(w)
 
-    def _reduce(self, w):
+    def _count(self, w):
         parts = self._raw.pop(w)
         track = np.concatenate([a for a, _ in parts])
-        sensor = np.concatenate([b for _, b in parts])
-        k, ok = cell_keys(track, self.voxel_size)
-        v, vok = _view_keys(sensor, self.angle, self.voxel_size)
-        self._keys.setdefault(w, []).append((np.unique(k[ok]), np.unique(v[vok])))
+        view = _view_coordinates(np.concatenate([b for _, b in parts]), self.angle, self.voxel_size)
+        # Every point of the window stamped with the window's middle: one window in the core.
+        stamp = (w + 0.5) * self.window
+        track, view = track[_inside(track)], view[_inside(view)]
+        self._voxels.add(track, np.full(len(track), stamp))
+        self._views.add(view, np.full(len(view), stamp))
+        self._counted = True
 
     def model(self) -> BackgroundModel:
-        for w in list(self._raw):
-            self._reduce(w)
-        n_win = len(self._keys)
-
-        def static(i):
-            if n_win == 0:
-                return np.zeros(0, np.int64)
-            per = [np.unique(np.concatenate([p[i] for p in parts])) if len(parts) > 1 else parts[0][i]
-                   for parts in self._keys.values()]
-            keys, counts = np.unique(np.concatenate(per), return_counts=True)
-            return keys[counts >= self.static_fraction * n_win]
-
-        return BackgroundModel(static(0), static(1), self.voxel_size, self.angle_deg)
+        for w in sorted(self._raw):
+            self._count(w)
+        return BackgroundModel(self._voxels, self._views, self.voxel_size, self.angle_deg, self.static_fraction)

@@ -7,7 +7,9 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .extraction import ExtractionConfig
 from .methods import METHODS  # noqa: F401  (re-exported; the registry in methods.py holds them)
+from .mounting import Mounting
 
 CURVE_FORMS = ("sprint", "polynomial")
 DISPLACEMENT_COMPONENTS = ("x", "3d")
@@ -112,3 +114,35 @@ class ChainConfig:
         if not isinstance(values, dict):
             raise ValueError(f"{path}: expected a JSON object of parameters")
         return cls.from_dict(values)
+
+
+@dataclass(frozen=True)
+class StreamConfig:
+    """The streaming job's settings (``sprintblur.live``): the chain, the runner's extraction, the
+    mounting, the background period and windows, lateness, and the moving window of the chain."""
+
+    method: str = "proposed"
+    chain: ChainConfig = field(default_factory=lambda: ChainConfig(drop_sparse_frames=True))
+    extraction: ExtractionConfig = field(default_factory=ExtractionConfig)
+    mount: Mounting = field(default_factory=Mounting)
+    extract: bool = True
+    background_s: float = 1.0
+    background_window: float = 0.2
+    background_angle_deg: float = 0.25
+    lateness_s: float = 0.01
+    window_frames: int = 10
+    min_frames: int = 4
+
+    def __post_init__(self):
+        if self.method not in METHODS:
+            raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
+        for name in ("background_s", "background_window"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
+        if not (math.isfinite(self.lateness_s) and 0 <= self.lateness_s <= 1):
+            raise ValueError(f"lateness_s must be in [0, 1] s, got {self.lateness_s!r}")
+        if not (2 <= self.min_frames <= self.window_frames):
+            raise ValueError("need 2 <= min_frames <= window_frames")
+        if self.chain.curve == "sprint" and self.min_frames < 4:
+            raise ValueError("the sprint curve needs min_frames >= 4 (3 displacements)")

@@ -28,7 +28,7 @@ import numpy as np
 
 from . import _core
 from ._validation import TIME_LIMIT
-from .sprint_model import distance as sprint_distance
+from .sprint_model import distance as sprint_distance, fit_bounded
 
 TRACK_FORMS = ("sprint", "local")
 MIN_SPRINT_SPEED = 0.5   # m/s: a slower mean advance along x is not fitted with the sprint model
@@ -94,16 +94,13 @@ def _fit_sprint_x(stamp, x, times):
     lower = [-np.inf, 0.0, 0.05, float(stamp.min()) - max(span, 1.0)]
     upper = [np.inf, 4.0 * top + 1.0, 20.0, float(stamp.max())]
     p0 = np.clip([float(x[0]), top, 1.2, float(stamp.min()) - 0.05], np.add(lower, 1e-9), np.subtract(upper, 1e-9))
-    from scipy.optimize import curve_fit  # here: SciPy's optimiser costs ~1 s to import
-
     try:
         # First on the frames' mean times (cheap), then on the exact frame means of the model.
-        p, _ = curve_fit(lambda t, x0, v, tau, ts: x0 + sprint_distance(t, v, tau, ts), stamp, x, p0=p0,
-                         bounds=(lower, upper), maxfev=20000)
-        p, _ = curve_fit(lambda _, x0, v, tau, ts: x0 + _frame_mean(lambda t: sprint_distance(t, v, tau, ts), times),
-                         stamp, x, p0=np.clip(p, np.add(lower, 1e-12), np.subtract(upper, 1e-12)),
-                         bounds=(lower, upper), maxfev=2000, ftol=1e-14, xtol=1e-14, gtol=1e-14)
-    except (RuntimeError, ValueError):
+        p = fit_bounded(lambda p: p[0] + sprint_distance(stamp, *p[1:]) - x, p0, lower, upper, max_nfev=20000).x
+        p = fit_bounded(lambda p: p[0] + _frame_mean(lambda t: sprint_distance(t, *p[1:]), times) - x,
+                        np.clip(p, np.add(lower, 1e-12), np.subtract(upper, 1e-12)), lower, upper, max_nfev=2000,
+                        tol=1e-14).x
+    except ValueError:
         return None
     # tau at its lower bound: no acceleration to speak of, and a local fit follows that exactly.
     if not np.all(np.isfinite(p)) or p[1] <= 0 or p[2] <= lower[2] * (1 + 1e-6):

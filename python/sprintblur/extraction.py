@@ -19,8 +19,8 @@ import numpy as np
 
 from . import _core
 from ._validation import as_points, as_times
-from .background import cell_keys
-from .frames import Frame, TimeSummary, frame_numbers, split_checked
+from .background import occupancy, shrunk_window
+from .frames import Frame, TimeSummary, frame_numbers
 
 
 @dataclass(frozen=True)
@@ -58,20 +58,18 @@ class ExtractionConfig:
 
 @dataclass
 class ExtractionResult:
-    mask: Optional[np.ndarray]        # (N,) True for the runner's points in the input stream
     frame_indices: list               # per frame: the runner's indices into the input stream
     centroids: np.ndarray             # (F, 3), NaN where the runner was not seen
-    background: Optional[np.ndarray]  # (N,) True for points of the static background
-    # The Frame objects holding points (their .index says where they lie). From a stream read
-    # in pieces (``extract_runner_pieces``) they hold the runner's points only, in stream order,
-    # and ``mask``/``background`` are None: nothing the size of the stream is kept.
+    # The frames holding points (their .index says where they lie), with the runner's points
+    # only, in stream order.
     frames: list
-    n_points: Optional[int] = None    # points in the stream (pieces)
-    times: Optional[TimeSummary] = None   # what the stream's times say (pieces)
+    n_points: int                     # points in the stream
+    times: TimeSummary                # what the stream's times say
+    mask: Optional[np.ndarray] = None  # (N,) the runner's points, where the stream was one array
 
     @property
     def points_seen(self) -> int:
-        return int(self.mask.size) if self.mask is not None else int(self.n_points)
+        return int(self.n_points)
 
     @property
     def runner_count(self) -> int:
@@ -81,70 +79,29 @@ class ExtractionResult:
         return [np.asarray(points)[idx] for idx in self.frame_indices]
 
 
-def background_mask(points, times, voxel_size=0.15, window=0.5, static_fraction=0.5) -> np.ndarray:
-    """True for points in voxels occupied during at least ``static_fraction`` of the windows.
-
-    Only windows that hold points count, so a gap in the recording (the sensor paused) neither
-    allocates anything nor makes the static scene look transient.
-    """
-    data, _ = as_points(points)
-    return _background(data, as_times(times, data.shape[0]), voxel_size, window, static_fraction)
-
-
-def _background(data, t, voxel_size, window, static_fraction) -> np.ndarray:
-    if data.shape[0] == 0:
-        return np.zeros(0, bool)
-    span = float(t[-1] - t[0])
-    # Too few windows and a passing runner would fill a large share of them.
-    window = min(window, span / 6.0) if span > 0 else window
-    occupancy = background_model(voxel_size, window, float(t[0]))
-    occupancy.add(data, t)
-    return occupancy.static_mask(data, static_fraction)
-
-
-def background_model(voxel_size: float, window: float, t0: float):
-    """An empty background model (the C++ core's voxel occupancy): points are added to it in
-    stream order, whole or in pieces, then ``static_mask(points, static_fraction)`` tells the
-    background apart. Windows start at ``t0``."""
-    return _core.VoxelOccupancy(voxel_size, window, t0)
-
-
-def _group_stats(points):
-    lo, hi = points.min(axis=0), points.max(axis=0)
-    return points.mean(axis=0), hi - lo
-
-
 def extract_runner(points, times, config: Optional[ExtractionConfig] = None,
                    frame_duration: float = 0.05, t0: Optional[float] = None,
                    n_frames: Optional[int] = None) -> ExtractionResult:
     """The runner's points in every frame of a full-scene stream (track axes, seconds); frames
-    start at ``t0`` (default: the first time) as ``frames.split_frames`` cuts them."""
-    cfg = config or ExtractionConfig()
+    start at ``t0`` (default: the first time) as ``frames.split_frames`` cuts them. The stream
+    is one piece of ``extract_runner_pieces``; ``mask`` marks the runner's points in it."""
     data, _ = as_points(points)
     t = as_times(times, data.shape[0])
-    background = _background(data, t, cfg.voxel_size, cfg.window, cfg.static_fraction)
-    candidate = ~background & cfg.in_lane(data)
-    frames = split_checked(data, t, frame_duration, t0=t0, n_frames=n_frames, keep_empty=False)
-    mask = np.zeros(data.shape[0], bool)
-    frame_indices, centroids = [], np.full((len(frames), 3), np.nan)
-    follower = RunnerFollower(cfg)
-    for k, frame in enumerate(frames):
-        idx = frame.source_indices[candidate[frame.source_indices]]
-        chosen, centroid = follower.frame(data[idx], frame.t_ref)
-        chosen = idx[chosen]
-        if centroid is not None:
-            centroids[k] = centroid
-            mask[chosen] = True
-        frame_indices.append(chosen)
-    return ExtractionResult(mask, frame_indices, centroids, background, frames)
+    found = extract_runner_pieces(lambda: iter([(data, t)]), config, frame_duration, t0, n_frames)
+    found.mask = np.zeros(data.shape[0], bool)
+    for idx in found.frame_indices:
+        found.mask[idx] = True
+    return found
 
 
 class RunnerFollower:
-    """The runner followed from frame to frame: clusters, then ``follow_runner`` with the last
-    two sightings. Batch and piece-wise extraction share it."""
+    """The runner followed from frame to frame: clusters (``clusters``: the core's Euclidean
+    clustering, or ``cell_clusters`` where a frame is dense), then ``follow_runner`` with the
+    last two sightings. The file path and the live job share it."""
 
-    def __init__(self, cfg: ExtractionConfig):
+    def __init__(self, cfg: ExtractionConfig, clusters=None):
         self.cfg = cfg
+        self.clusters = clusters or _core.euclidean_clusters
         self.history: list = []  # (time, centroid) of the last sightings
 
     def frame(self, pts: np.ndarray, t_ref: float):
@@ -152,7 +109,7 @@ class RunnerFollower:
         cfg = self.cfg
         chosen = np.zeros(0, np.int64)
         if pts.shape[0] >= cfg.min_points:
-            labels = _core.euclidean_clusters(pts, cfg.cluster_tolerance, cfg.min_cluster_points)
+            labels = self.clusters(pts, cfg.cluster_tolerance, cfg.min_cluster_points)
             chosen = follow_runner(pts, labels, self.history, t_ref, cfg)
         if chosen.size < cfg.min_points:
             return np.zeros(0, np.int64), None
@@ -168,42 +125,43 @@ KEEP_POINTS = 12_000_000
 
 def extract_runner_pieces(pieces, config: Optional[ExtractionConfig] = None, frame_duration: float = 0.05,
                           t0: Optional[float] = None, n_frames: Optional[int] = None,
-                          keep_points: int = KEEP_POINTS) -> Optional[ExtractionResult]:
-    """``extract_runner`` over a stream read piece by piece, with memory that does not grow with
-    its length: the same frames, runner indices and centroids.
+                          keep_points: int = KEEP_POINTS) -> ExtractionResult:
+    """The extraction: the runner in every frame of a stream read piece by piece, with memory that
+    does not grow with its length.
 
     ``pieces``: a callable giving a fresh iterator of ``(points, times)`` pieces of the stream
     (track axes, seconds, in stream order); called twice, once for the background model and once
     for the frames, unless the pieces read so far hold at most ``keep_points`` points (then they
-    are kept and the stream is read once). The result's frames hold the runner's points only.
-
-    Returns None where the stream has to be taken whole: its times go back somewhere (frames are
-    cut from a sorted stream), or it is shorter than six background windows (the windows then
-    shrink with its length).
+    are kept and the stream is read once). A stream shorter than six background windows is
+    counted again with windows of a sixth of its length (a passing runner would otherwise fill a
+    large share of them).
     """
     cfg = config or ExtractionConfig()
     summary = TimeSummary()
-    occupancy = None
+    model = None
     kept: Optional[list] = []
     for piece in pieces():
-        t = np.asarray(piece[1])
-        if t.ndim == 1 and t.size > 1 and bool((np.diff(t) < 0).any()):
-            return None
-        data, t = _checked_piece(piece)
-        if not summary.add(t):
-            return None
+        data, t = _checked_piece(piece, summary)
         if t.size == 0:
             continue
-        if occupancy is None:
-            occupancy = background_model(cfg.voxel_size, cfg.window, float(t[0]))
+        if model is None:
+            model = occupancy(cfg.voxel_size, cfg.window, float(t[0]))
         if kept is not None and summary.count <= keep_points:
             # Kept with each point's voxel id: the second pass needs no lookups.
-            kept.append((data, t, occupancy.add(data, t, return_ids=True)))
+            kept.append((data, t, model.add(data, t, return_ids=True)))
         else:
             kept = None
-            occupancy.add(data, t)
-    if summary.count == 0 or not (summary.span / 6.0 >= cfg.window):
-        return None
+            model.add(data, t)
+    if summary.count == 0:
+        return ExtractionResult([], np.zeros((0, 3)), [], 0, summary)
+    window = shrunk_window(cfg.window, summary.span)
+    if window != cfg.window:
+        model = occupancy(cfg.voxel_size, window, summary.first)
+        if kept is not None:
+            kept = [(d, t, model.add(d, t, return_ids=True)) for d, t, _ in kept]
+        else:
+            for piece in pieces():
+                model.add(*_checked_piece(piece))
     start = summary.first if t0 is None else float(t0)
     if not np.isfinite(start):
         raise ValueError(f"t0 must be finite, got {t0!r}")
@@ -227,10 +185,10 @@ def extract_runner_pieces(pieces, config: Optional[ExtractionConfig] = None, fra
     for piece in (iter(kept) if kept is not None else pieces()):
         if kept is not None:
             data, t, ids = piece
-            static = occupancy.static_of_ids(ids, cfg.static_fraction)
+            static = model.static_of_ids(ids, cfg.static_fraction)
         else:
             data, t = _checked_piece(piece)
-            static = occupancy.static_mask(data, cfg.static_fraction)
+            static = model.static_mask(data, cfg.static_fraction)
         n = t.size
         if n == 0:
             continue
@@ -256,13 +214,30 @@ def extract_runner_pieces(pieces, config: Optional[ExtractionConfig] = None, fra
     if pending is not None:
         close(*pending)
     cents = np.array(centroids).reshape(-1, 3)
-    return ExtractionResult(None, frame_indices, cents, None, frames, n_points=summary.count, times=summary)
+    return ExtractionResult(frame_indices, cents, frames, summary.count, summary)
 
 
-def _checked_piece(piece) -> tuple:
+def _checked_piece(piece, summary: Optional[TimeSummary] = None) -> tuple:
+    """A piece's points and times, checked; with ``summary``, its times taken in (times going
+    back between two pieces are refused as within one)."""
     points, times = piece
     data, _ = as_points(points)
-    return data, as_times(times, data.shape[0])
+    first = 0 if summary is None else summary.count
+    try:
+        t = as_times(times, data.shape[0])
+    except ValueError as e:
+        raise ValueError(f"{e} (in the piece from point {first})" if first else str(e)) from None
+    if summary is not None:
+        if t.size and summary.last is not None and t[0] < summary.last:
+            raise ValueError(f"times must be non-decreasing: times[{first}] = {float(t[0])!r} < "
+                             f"times[{first - 1}] = {summary.last!r}")
+        summary.add(t)
+    return data, t
+
+
+def _group_stats(points):
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    return points.mean(axis=0), hi - lo
 
 
 def follow_runner(pts, labels, history, t_now, cfg) -> np.ndarray:
@@ -323,6 +298,16 @@ def precision_recall(predicted_mask, true_mask) -> tuple[float, float]:
 
 
 CELL_FRACTION = 5       # cells of the foreground for clustering: the tolerance / 5
+_KEY_BITS = 21          # a cell packed in one int64: 21 bits an axis, offset to be >= 0
+
+
+def _cell_keys(points, size):
+    """One int64 a point for its cell of side ``size`` (cells beyond 2^20 of the origin share one key)."""
+    off = 1 << (_KEY_BITS - 1)
+    cells = np.floor(points / size)
+    ok = (np.abs(cells) < off - 1).all(axis=1)
+    c = np.where(ok[:, None], cells, 0).astype(np.int64) + off
+    return (c[:, 0] << (2 * _KEY_BITS)) | (c[:, 1] << _KEY_BITS) | c[:, 2]
 
 
 def cell_clusters(points, tolerance, min_size):
@@ -336,7 +321,7 @@ def cell_clusters(points, tolerance, min_size):
     pts = np.asarray(points, dtype=np.float64)
     if len(pts) == 0:
         return np.zeros(0, np.int32)
-    keys, _ = cell_keys(pts, tolerance / CELL_FRACTION)
+    keys = _cell_keys(pts, tolerance / CELL_FRACTION)
     _, first, inv = np.unique(keys, return_index=True, return_inverse=True)
     rep = _core.euclidean_clusters(pts[first], tolerance, 1)[inv.reshape(-1)]
     n = int(rep.max()) + 1

@@ -120,12 +120,7 @@ def fit_displacement_curve(t, displacement, form: str = "sprint", frame_duration
     lower = [0.0, 0.05, float(t.min()) - max(span, 1.0)]
     upper = [max(4.0 * top, 1.0), 20.0, float(t.max())]
     p0 = np.clip(p0, np.add(lower, 1e-9), np.subtract(upper, 1e-9))
-    try:
-        from scipy.optimize import curve_fit  # here: SciPy's optimiser costs ~1 s to import
-
-        params, _ = curve_fit(model, t, d, p0=p0, bounds=(lower, upper), maxfev=20000)
-    except RuntimeError as e:
-        raise ValueError(f"the sprint curve did not fit the displacement samples: {e}") from None
+    params = sprint_model.fit_bounded(lambda p: model(t, *p) - d, p0, lower, upper, max_nfev=20000).x
     resid = d - model(t, *params)
     return DisplacementCurve("sprint", {"v_max": float(params[0]), "tau": float(params[1]),
                                         "t_start": float(params[2])}, frame_duration,
@@ -138,46 +133,11 @@ def radius_per_frame(curve: DisplacementCurve, t_ref, r_scale: float = 1.0, r_mi
     return np.maximum(r, r_min)
 
 
-def _refine(t, d, frame_duration, p, lower, upper, max_iter=60):
-    """Levenberg-Marquardt steps kept inside the bounds, from ``p``; None where it does not settle."""
-    r, jac = sprint_model.frame_displacement_jacobian(t, frame_duration, *p)
-    r = r - d
-    cost, lam = float(r @ r), 1e-3
-    for _ in range(max_iter):
-        a, g = jac.T @ jac, jac.T @ r
-        while True:
-            # A parameter on a bound that the gradient pushes outwards stays there (active set).
-            free = ~(((p <= lower) & (g > 0)) | ((p >= upper) & (g < 0)))
-            step = np.zeros(3)
-            af = a[np.ix_(free, free)]
-            try:
-                step[free] = np.linalg.solve(af + lam * np.diag(np.diag(af) + 1e-12), -g[free])
-            except np.linalg.LinAlgError:
-                return None
-            pn = np.clip(p + step, lower, upper)
-            rn, jn = sprint_model.frame_displacement_jacobian(t, frame_duration, *pn)
-            rn = rn - d
-            cn = float(rn @ rn)
-            if np.isfinite(cn) and cn <= cost:
-                break
-            lam *= 10.0
-            if lam > 1e10:                   # no step lowers the cost: a minimum
-                return p
-        # least_squares' default tolerances (ftol, xtol 1e-8)
-        done = cost - cn < 1e-8 * cost or np.linalg.norm(pn - p) < 1e-8 * (1e-8 + np.linalg.norm(p))
-        p, r, jac, cost, lam = pn, rn, jn, cn, max(lam * 0.3, 1e-12)
-        if done:
-            return p
-    return None
-
-
 def fit_sprint_curve(t, d, frame_duration, start=None) -> DisplacementCurve:
     """The sprint displacement curve of ``fit_displacement_curve`` (the same model, bounds
     and start guess), fitted with the model's analytic Jacobian and, given ``start`` (the last
     window's parameters), started from there: a window moved on by one frame converges in a few
     steps. Raises ValueError where it cannot be fitted."""
-    from scipy.optimize import least_squares  # here: SciPy's optimiser costs ~1 s to import
-
     t = np.asarray(t, dtype=np.float64)
     d = np.asarray(d, dtype=np.float64)
     ok = np.isfinite(t) & np.isfinite(d)
@@ -189,23 +149,23 @@ def fit_sprint_curve(t, d, frame_duration, start=None) -> DisplacementCurve:
     lower = np.array([0.0, 0.05, float(t.min()) - max(span, 1.0)])
     upper = np.array([max(4.0 * top, 1.0), 20.0, float(t.max())])
     cold = np.array([max(top, 0.1), 1.2, float(t.min()) - 0.05])
-    x = None
-    if start is not None:
-        x = _refine(t, d, frame_duration, np.clip(np.asarray(start, float), lower, upper), lower, upper)
-        if x is not None and (((x[:2] <= lower[:2]) | (x[:2] >= upper[:2])).any() or x[2] >= upper[2]):
-            # v_max or tau on a bound (t_start at its lower one is a runner long under way): the
-            # cost may have another minimum, the cold guess must reach the same one.
-            y = _refine(t, d, frame_duration, np.clip(cold, lower, upper), lower, upper)
-            if y is None or np.abs(y - x).max() > 1e-6 * (1 + np.abs(x).max()):
-                x = None
-    if x is None:
-        res = least_squares(lambda p: sprint_model.frame_displacement_jacobian(t, frame_duration, *p)[0] - d,
-                            np.clip(cold, lower + 1e-9, upper - 1e-9),
-                            jac=lambda p: sprint_model.frame_displacement_jacobian(t, frame_duration, *p)[1], bounds=(lower, upper),
-                            method="trf", max_nfev=2000)
-        if not res.success:
-            raise ValueError("the sprint curve did not fit the displacement samples")
-        x = res.x
+    last = [None, None]
+
+    def terms(p):                      # the model and its Jacobian, computed once a point
+        if last[0] is None or not np.array_equal(last[0], p):
+            last[:] = [np.array(p, dtype=np.float64), sprint_model.frame_displacement_jacobian(t, frame_duration, *p)]
+        return last[1]
+
+    def interior(x):
+        # v_max or tau on a bound (t_start at its lower one is a runner long under way): the
+        # cost may have another minimum, the cold guess must reach the same one.
+        return not (((x[:2] <= lower[:2]) | (x[:2] >= upper[:2])).any() or x[2] >= upper[2])
+
+    try:
+        x = sprint_model.fit_bounded(lambda p: terms(p)[0] - d, np.clip(cold, lower + 1e-9, upper - 1e-9), lower,
+                                     upper, jac=lambda p: terms(p)[1], max_nfev=2000, warm=start, accept=interior).x
+    except ValueError:
+        raise ValueError("the sprint curve did not fit the displacement samples") from None
     v, tau, ts = (float(a) for a in x)
     resid = d - sprint_model.frame_displacement_jacobian(t, frame_duration, v, tau, ts)[0]
     return DisplacementCurve("sprint", {"v_max": v, "tau": tau, "t_start": ts}, frame_duration,

@@ -76,6 +76,7 @@ class SequenceResult:
     curve: DisplacementCurve
     displacement: Displacement
     timings: dict = field(default_factory=dict)  # stage -> seconds for the whole sequence
+    estimate: object = None    # the MotionEstimate of every frame (the frames out may be fewer)
 
     @property
     def n_frames(self) -> int:
@@ -121,22 +122,32 @@ def process_frames(frames: Sequence, t_ref, method: str = "proposed",
     return process_methods(frames, t_ref, _method_names(method, None), config)[method]
 
 
-def process_methods(frames: Sequence, t_ref, methods: Sequence[str],
-                    config: Optional[ChainConfig] = None, check=None) -> dict:
-    """Every method of ``methods`` on frames already cut: SOR and the estimate of r_t, y_t, z_t
-    once, then one correction a method. Returns name -> SequenceResult, in the order given.
+def process_methods(frames: Sequence, t_ref, methods: Sequence[str], config: Optional[ChainConfig] = None,
+                    check=None, *, masks: Optional[Sequence] = None, positions=None, moving_window: bool = False,
+                    start=None) -> dict:
+    """The chain's step over frames already cut, what both feeders call: the file study over the
+    whole recording, the live job (``sprintblur.frame_step``) over its last frames. SOR and the
+    estimate of r_t, y_t, z_t once, then one correction a method. Returns name -> SequenceResult,
+    in the order given.
+
     ``check``: called with the estimate's ``FrameParameters`` before any method runs (a refusal
-    there costs no method's work)."""
+    there costs no method's work). ``masks``: each frame's SOR mask, where already computed.
+    ``positions``: the frames wanted out (default: all; the estimate still uses every frame).
+    ``moving_window``, ``start``: the estimate of a moving window (``estimate_motion``)."""
     config = config or ChainConfig()
     names = _method_names(None, methods)
     prepared = _prepare(frames, t_ref, config, any(method_entry(m).needs_times for m in names), names)
-    shared = _shared_stages(prepared, config)
+    shared = _shared_stages(prepared, config, masks, moving_window, start)
     if check is not None:
         est, n_sor = shared.estimate, np.array([c.shape[0] for c in shared.cleaned])
         check(FrameParameters(frame_index=prepared.frame_ids, t_ref=prepared.t_ref, r_t=est.r_t, y_t=est.y_t,
                               z_t=est.z_t, n_raw=np.array([d.shape[0] for d, _ in prepared.checked]), n_sor=n_sor,
                               n_out=n_sor, centroid=est.centroids, head=est.head))
-    return {m: _apply(m, prepared, shared, config) for m in names}
+    idx = np.arange(len(prepared.checked))
+    if positions is not None:
+        where = {int(p): i for i, p in enumerate(prepared.positions)}
+        idx = np.array([where[int(p)] for p in positions if int(p) in where], dtype=np.int64)
+    return {m: _apply(m, prepared, shared, config, idx) for m in names}
 
 
 def _method_names(method, methods) -> tuple:
@@ -160,6 +171,7 @@ class _Prepared:
     times: list          # per-point times per frame (None where a frame has none)
     t_ref: np.ndarray
     frame_ids: np.ndarray
+    positions: list      # where each frame kept stands among those given
 
 
 def _prepare(frames, t_ref, config: ChainConfig, need_times: bool, names) -> _Prepared:
@@ -189,6 +201,7 @@ def _prepare(frames, t_ref, config: ChainConfig, need_times: bool, names) -> _Pr
     need = config.sor_k + 1 if config.sor_definition == "pcl" else max(config.sor_k, 2)
     sparse = [i for i, (d, _) in enumerate(checked) if d.shape[0] < need]
     frames = list(frames)
+    keep_frames = list(range(len(checked)))
     if sparse:
         if not config.drop_sparse_frames:
             shown = ", ".join(str(int(frame_ids[i])) for i in sparse[:10])
@@ -204,7 +217,7 @@ def _prepare(frames, t_ref, config: ChainConfig, need_times: bool, names) -> _Pr
         frame_ids = frame_ids[keep_frames]
     if len(checked) < 2:
         raise ValueError(f"the chain needs at least two frames with points, got {len(checked)}")
-    return _Prepared(checked, frames, times, t_ref, frame_ids)
+    return _Prepared(checked, frames, times, t_ref, frame_ids, keep_frames)
 
 
 @dataclass
@@ -261,32 +274,39 @@ class _Shared:
     timings: dict
 
 
-def _shared_stages(prep: _Prepared, config: ChainConfig) -> _Shared:
+def _shared_stages(prep: _Prepared, config: ChainConfig, masks=None, moving_window=False, start=None) -> _Shared:
     timings = {}
     t0 = time.perf_counter()
-    masks = filters.statistical_outlier_masks([d for d, _ in prep.checked], config.sor_k, config.sor_std_ratio,
-                                              config.sor_definition, threads=config.threads)
+    if masks is None:
+        masks = filters.statistical_outlier_masks([d for d, _ in prep.checked], config.sor_k, config.sor_std_ratio,
+                                                  config.sor_definition, threads=config.threads)
+    else:
+        masks = [np.asarray(masks[i], dtype=bool) for i in prep.positions]
+        for i, (m, (d, _)) in enumerate(zip(masks, prep.checked)):
+            if m.shape != (d.shape[0],):
+                raise ValueError(f"frame {i}: {d.shape[0]} points but an SOR mask of shape {m.shape}")
     timings["sor"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     cleaned = [d[m] for (d, _), m in zip(prep.checked, masks)]
-    estimate = estimate_motion(cleaned, prep.t_ref, config)
+    estimate = estimate_motion(cleaned, prep.t_ref, config, moving_window=moving_window, start=start)
     timings["estimate"] = time.perf_counter() - t0
     return _Shared(masks, cleaned, estimate, timings)
 
 
-def _apply(method: str, prep: _Prepared, sh: _Shared, config: ChainConfig) -> SequenceResult:
-    """One method's output frames from the shared stages, by its registry entry."""
+def _apply(method: str, prep: _Prepared, sh: _Shared, config: ChainConfig, idx: np.ndarray) -> SequenceResult:
+    """One method's output frames (those at ``idx``) from the shared stages, by its registry entry."""
     est = sh.estimate
     w = methods.MethodInput([d for d, _ in prep.checked], sh.masks, sh.cleaned, prep.times, prep.t_ref, est, config)
     t0 = time.perf_counter()
-    res = method_entry(method).apply(w, np.arange(len(sh.cleaned)))
+    res = method_entry(method).apply(w, idx)
     timings = dict(sh.timings)
     timings.update(res.timings or {"correct": time.perf_counter() - t0})
-    out = [o.astype(dtype, copy=False) for o, (_, dtype) in zip(res.frames, prep.checked)]
+    out = [o.astype(prep.checked[i][1], copy=False) for o, i in zip(res.frames, idx)]
     params = FrameParameters(
-        frame_index=prep.frame_ids, t_ref=prep.t_ref, r_t=res.r_t, y_t=res.y_t, z_t=res.z_t,
-        n_raw=np.array([d.shape[0] for d, _ in prep.checked]), n_sor=np.array([c.shape[0] for c in sh.cleaned]),
-        n_out=np.array([o.shape[0] for o in out]), centroid=est.centroids, head=est.head)
-    return SequenceResult(method, config, out, res.kept, list(prep.frames), params, est.curve, est.displacement,
-                          timings)
+        frame_index=prep.frame_ids[idx], t_ref=prep.t_ref[idx], r_t=res.r_t, y_t=res.y_t, z_t=res.z_t,
+        n_raw=np.array([prep.checked[i][0].shape[0] for i in idx], dtype=np.int64),
+        n_sor=np.array([sh.cleaned[i].shape[0] for i in idx], dtype=np.int64),
+        n_out=np.array([o.shape[0] for o in out], dtype=np.int64), centroid=est.centroids[idx], head=est.head[idx])
+    return SequenceResult(method, config, out, res.kept, [prep.frames[i] for i in idx], params, est.curve,
+                          est.displacement, timings, est)

@@ -15,7 +15,7 @@ Selections (what the chain is given; every table caption names it):
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Optional, Sequence
+from typing import Callable, Optional, Sequence
 
 import numpy as np
 
@@ -91,44 +91,79 @@ def _is_simulated(recording) -> bool:
     return recording is not None and hasattr(recording, "frame_truth") and hasattr(recording, "labels")
 
 
-def select(recording=None, selection: str = "extraction", *, points=None, times=None,
-           config: Optional[ChainConfig] = None, extraction=None, margin: float = 0.3,
-           t0: Optional[float] = None, n_frames: Optional[int] = None) -> Selection:
-    """The runner's points of ``recording`` (a simulated ``sprintblur.sim.Recording``) or of
-    ``points``/``times`` (track axes, seconds) as frames, by ``selection``."""
-    from .extraction import extract_runner, precision_recall
+@dataclass(frozen=True)
+class Source:
+    """What a study reads: the stream as pieces of ``(points, times)`` (track axes, seconds, in
+    stream order; ``pieces()`` gives a fresh iterator each call), and the simulator's recording
+    where the run is simulated (``truth``: its labels and true body surface). A whole array is one
+    piece; a file read chunk by chunk is many, and memory then stays bounded."""
+
+    pieces: Callable
+    truth: object = None
+
+    @classmethod
+    def of(cls, recording=None, *, points=None, times=None, pieces=None) -> "Source":
+        """A Source from a simulated recording, points and times, or a pieces callable (one of them)."""
+        if sum(x is not None for x in (recording, points, pieces)) != 1:
+            raise ValueError("give one of: a recording, points and times, or pieces (not several, not none)")
+        if isinstance(recording, Source):
+            return recording
+        if pieces is not None:
+            return cls(pieces)
+        if recording is not None:
+            if not _is_simulated(recording):
+                raise ValueError(f"run_study takes a Source or a simulated recording, not a {type(recording).__name__}")
+            pts, t = recording.points_track(), recording.times
+            return cls(lambda: iter([(pts, t)]), recording)
+        if times is None:
+            raise ValueError("points need their times (seconds, one a point)")
+        return cls(lambda: iter([(points, times)]))
+
+    def whole(self) -> tuple:
+        """Every point and time, concatenated (float64)."""
+        parts = [(np.asarray(p, dtype=np.float64), np.asarray(t, dtype=np.float64)) for p, t in self.pieces()]
+        if len(parts) == 1:
+            return parts[0]
+        if not parts:
+            return np.zeros((0, 3)), np.zeros(0)
+        return np.concatenate([p for p, _ in parts]), np.concatenate([t for _, t in parts])
+
+
+def select(source, selection: str = "extraction", *, config: Optional[ChainConfig] = None, extraction=None,
+           margin: float = 0.3, t0: Optional[float] = None, n_frames: Optional[int] = None) -> Selection:
+    """The runner's points of ``source`` (a ``Source``, or a simulated recording) as frames, by
+    ``selection``."""
+    from .extraction import extract_runner_pieces, precision_recall
 
     if selection not in SELECTIONS:
         raise ValueError(f"selection must be one of {tuple(SELECTIONS)}, got {selection!r}")
     config = config or ChainConfig()
-    sim = _is_simulated(recording)
-    if recording is not None and points is not None:
-        raise ValueError("give a recording or points and times, not both")
-    if recording is None and points is None:
-        raise ValueError("give a recording, or points and times")
+    source = Source.of(source)
+    rec = source.truth
     if selection in SIMULATOR_SELECTIONS:
-        if not sim:
+        if rec is None:
             raise ValueError(f"selection {selection!r} needs a simulated recording (its labels)")
-        return _simulator_selection(recording, selection, margin)
-    if sim:
-        pts, t = recording.points_track(), recording.times
-    else:
-        pts, t = np.asarray(points, dtype=np.float64), np.asarray(times, dtype=np.float64)
+        return _simulator_selection(rec, selection, margin)
     if selection == "given":
         from .frames import split_frames
 
+        pts, t = source.whole()
         frames = split_frames(pts, t, config.frame_duration, t0=t0, n_frames=n_frames,
                               keep_empty=not config.drop_sparse_frames)
         return Selection("given", frames, pts, t)
-    found = extract_runner(pts, t, extraction, config.frame_duration, t0=t0, n_frames=n_frames)
-    frames = []
-    for f, idx in zip(found.frames, found.frame_indices):
-        idx = np.sort(idx)   # stream order, as a split of the selected stream gives
-        frames.append(Frame(f.index, f.t_start, f.t_end, pts[idx], t[idx], idx))
+    found = extract_runner_pieces(source.pieces, extraction, config.frame_duration, t0=t0, n_frames=n_frames)
+    frames = list(found.frames)
     if not config.drop_sparse_frames:
         frames = _up_to_last_sighting(frames)
-    scores = precision_recall(found.mask, recording.label_mask("runner")) if sim else None
-    return Selection("extraction", frames, pts[found.mask], t[found.mask], found.mask, found, scores)
+    held = [f for f in found.frames if len(f.points)]
+    pts = np.concatenate([f.points for f in held]) if held else np.zeros((0, 3))
+    t = np.concatenate([f.times for f in held]) if held else np.zeros(0)
+    mask, scores = None, None
+    if rec is not None:
+        mask = np.zeros(found.n_points, bool)
+        mask[np.concatenate([f.source_indices for f in held]).astype(np.int64) if held else []] = True
+        scores = precision_recall(mask, rec.label_mask("runner"))
+    return Selection("extraction", frames, pts, t, mask, found, scores)
 
 
 def _up_to_last_sighting(frames: list) -> list:
@@ -154,22 +189,21 @@ def _simulator_selection(rec, selection: str, margin: float) -> Selection:
                      t_ref=np.asarray(rec.t_ref, dtype=np.float64))
 
 
-def run_study(recording=None, *, points=None, times=None, pieces=None, methods: Optional[Sequence[str]] = None,
+def run_study(source=None, *, points=None, times=None, pieces=None, methods: Optional[Sequence[str]] = None,
               selection: Optional[str] = None, config: Optional[ChainConfig] = None, extraction=None,
               margin: float = 0.3, t0: Optional[float] = None, n_frames: Optional[int] = None,
               geometry: Optional[bool] = None, check_plausible: bool = True, limits=None,
               recognition: bool = False, repeats: int = 5, seed: int = 0, model=None, classes=None,
               num_points: Optional[int] = None) -> Study:
-    """Run the study on a simulated recording or on points/times (track axes, seconds).
+    """Run the study on a ``Source`` (or what ``Source.of`` takes: a simulated recording,
+    ``points``/``times`` in track axes and seconds, or ``pieces``).
 
-    ``selection`` defaults to "extraction". ``geometry`` (default: whenever the recording is
+    ``selection`` defaults to "extraction". ``geometry`` (default: whenever the source is
     simulated) scores every method against the true body surface. The runner track is checked
-    against what a sprinter can do (``plausibility.check_track``): an impossible one is refused
-    with its likely cause, or, with ``check_plausible=False``, kept and listed in ``warnings``.
-    ``recognition`` classifies every method's frames ``repeats`` times (Tables I-III).
-    ``pieces`` instead of points/times: a callable giving a fresh iterator of ``(points, times)``
-    pieces of the stream (a file read chunk by chunk), for the "extraction" selection; memory
-    then stays bounded (``extraction.extract_runner_pieces``), with the same result.
+    against what a sprinter can do (``plausibility.check_track``) before any method runs: an
+    impossible one is refused with its likely cause, or, with ``check_plausible=False``, kept and
+    listed in ``warnings``. ``recognition`` classifies every method's frames ``repeats`` times
+    (Tables I-III).
     """
     from .pipeline import process_methods
     from .plausibility import check_track
@@ -180,32 +214,17 @@ def run_study(recording=None, *, points=None, times=None, pieces=None, methods: 
     for m in names:
         method_entry(m)
     selection = selection or "extraction"
-    sim = _is_simulated(recording)
+    src = Source.of(source, points=points, times=times, pieces=pieces)
+    recording = src.truth
     if geometry is None:
-        geometry = sim
-    if geometry and not sim:
+        geometry = recording is not None
+    if geometry and recording is None:
         raise ValueError("geometry against the truth needs a simulated recording")
-    notes = []
-    sel = None
-    if pieces is not None:
-        if recording is not None or points is not None:
-            raise ValueError("give pieces, a recording or points and times, not several")
-        if selection != "extraction":
-            raise ValueError(f"pieces are for the 'extraction' selection, not {selection!r}")
-        sel = _pieces_selection(pieces, config, extraction, t0, n_frames)
-        if sel is None:   # a stream to be taken whole (short, or times going back)
-            points, times = _whole(pieces)
-        else:
-            summary = sel.extraction.times
-            notes = _gap_note(summary.largest_gap, summary.largest_gap_after, summary.long_gaps, summary.long_gap)
-    if not sim and points is not None:
-        t_all = np.asarray(times, dtype=np.float64)
-        check_times(t_all, config.frame_duration)
-        notes = gap_notes(t_all)
     with Progress("study", 2 + bool(recognition)) as bar:
-        if sel is None:
-            sel = select(recording, selection, points=points, times=times, config=config, extraction=extraction,
-                         margin=margin, t0=t0, n_frames=n_frames)
+        sel = select(src, selection, config=config, extraction=extraction, margin=margin, t0=t0, n_frames=n_frames)
+        notes = []
+        if recording is None:
+            notes = _time_notes(sel, config.frame_duration)
         if sel.extraction is not None:
             seen = int(np.isfinite(sel.extraction.centroids[:, 0]).sum())
             notes.append(f"runner found in {seen} of {len(sel.extraction.frames)} frames, "
@@ -232,6 +251,19 @@ def run_study(recording=None, *, points=None, times=None, pieces=None, methods: 
                                           num_points=num_points)
             bar.step("recognition")
     return study
+
+
+def _time_notes(sel: Selection, frame_duration: float) -> list:
+    """A recording's times checked (one that cannot be cut into frames is refused) and a note for a
+    pause in it, from the whole stream's times or, for an extraction, from what its pieces said."""
+    if sel.extraction is None:
+        t = sel.times
+        check_times(float(t.min()) if t.size else 0.0, float(t.max()) if t.size else 0.0, t.size, frame_duration)
+        return gap_notes(t)
+    s = sel.extraction.times
+    if s.count:
+        check_times(s.first, s.last, s.count, frame_duration)
+    return _gap_note(s.largest_gap, s.largest_gap_after, s.long_gaps, s.long_gap)
 
 
 def score_geometry(rec, result, mask) -> dict:
@@ -283,36 +315,13 @@ def _gap_note(largest: float, after: float, n_long: int, long_gap: float) -> lis
             f"of the sensor; frames are cut around it"]
 
 
-def _pieces_selection(pieces, config: ChainConfig, extraction, t0, n_frames) -> Optional[Selection]:
-    """The "extraction" selection of a stream given in pieces, or None where it must be taken whole."""
-    from .extraction import extract_runner_pieces
-
-    found = extract_runner_pieces(pieces, extraction, config.frame_duration, t0=t0, n_frames=n_frames)
-    if found is None:
-        return None
-    frames = list(found.frames)
-    if not config.drop_sparse_frames:
-        frames = _up_to_last_sighting(frames)
-    held = [f for f in found.frames if len(f.points)]
-    pts = np.concatenate([f.points for f in held]) if held else np.zeros((0, 3))
-    t = np.concatenate([f.times for f in held]) if held else np.zeros(0)
-    return Selection("extraction", frames, pts, t, None, found)
-
-
-def _whole(pieces) -> tuple:
-    parts = [(np.asarray(p, dtype=np.float64), np.asarray(t, dtype=np.float64)) for p, t in pieces()]
-    if not parts:
-        return np.zeros((0, 3)), np.zeros(0)
-    return np.concatenate([p for p, _ in parts]), np.concatenate([t for _, t in parts])
-
-
-def check_times(t: np.ndarray, frame_duration: float) -> None:
+def check_times(first: float, last: float, count: int, frame_duration: float) -> None:
     """Refuse streams whose times cannot be cut into frames, naming the cause."""
-    if t.size < 2 or not np.isfinite(t).all():
+    if count < 2 or not (np.isfinite(first) and np.isfinite(last)):
         return  # the chain's own checks say what is wrong
-    span = float(t.max() - t.min())
+    span = last - first
     if span == 0:
-        raise ValueError(f"every point has the same time ({float(t[0]):g} s): the file carries no per-point "
+        raise ValueError(f"every point has the same time ({first:g} s): the file carries no per-point "
                          f"time, so it cannot be cut into {frame_duration * 1e3:g} ms frames (name the time "
                          f"column with --time-column, or use a recording with per-point times)")
     if span < 2 * frame_duration:

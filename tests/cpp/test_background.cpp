@@ -108,3 +108,39 @@ TEST_CASE("the background model refuses bad arguments and input", "[background]"
   CHECK(tiny.windows() == 0);
   CHECK(tiny.voxels() == 0);
 }
+
+TEST_CASE("a voxel next to a static one along the neighbour axis counts as static", "[background]") {
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(-2.0, 2.0);
+  const double size = 0.2;
+  std::vector<double> pts(3 * 300), t(300, 0.25);
+  for (double& v : pts) v = u(rng);
+  VoxelOccupancy occ(size, 1.0, 0.0);
+  occ.add(CloudView{pts.data(), 300}, t.data());
+  std::set<Key> cells;
+  for (std::size_t i = 0; i < 300; ++i) cells.insert(key_of(&pts[3 * i], size));
+  std::vector<double> query(3 * 5000);
+  for (double& v : query) v = 1.3 * u(rng);
+  for (int axis = -1; axis <= 2; ++axis) {
+    std::vector<std::uint8_t> got(5000);
+    occ.static_mask(CloudView{query.data(), 5000}, 1.0, got.data(), axis);
+    std::size_t hits = 0;
+    for (std::size_t i = 0; i < 5000; ++i) {
+      const Key k = key_of(&query[3 * i], size);
+      bool want = cells.count(k) > 0;
+      for (int d = -1; axis >= 0 && d <= 1; d += 2) {
+        Key n = k;
+        if (axis == 0) std::get<0>(n) += d;
+        if (axis == 1) std::get<1>(n) += d;
+        if (axis == 2) std::get<2>(n) += d;
+        want = want || cells.count(n) > 0;
+      }
+      REQUIRE(got[i] == (want ? 1 : 0));
+      hits += got[i];
+    }
+    CHECK(hits > 0);
+    CHECK(hits < 5000);
+  }
+  std::vector<std::uint8_t> out(1);
+  CHECK_THROWS_AS(occ.static_mask(CloudView{query.data(), 1}, 1.0, out.data(), 3), std::invalid_argument);
+}

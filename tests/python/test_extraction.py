@@ -2,7 +2,8 @@ import numpy as np
 import pytest
 
 from sprintblur import _core
-from sprintblur.extraction import ExtractionConfig, background_mask, extract_runner, precision_recall
+from sprintblur.background import background_mask
+from sprintblur.extraction import ExtractionConfig, extract_runner, precision_recall
 from sprintblur.sim.synthetic import scene_stream
 
 
@@ -86,7 +87,7 @@ def _reference_background(points, times, voxel_size=0.15, window=0.5, static_fra
 
 
 def test_background_equals_a_numpy_reference_whole_and_in_pieces(default_rec):
-    from sprintblur.extraction import background_model
+    from sprintblur.background import occupancy as background_model
 
     pts, t = default_rec.points_track(), default_rec.times
     ref = _reference_background(pts, t)
@@ -100,7 +101,7 @@ def test_background_equals_a_numpy_reference_whole_and_in_pieces(default_rec):
 
 
 def test_background_model_refuses_bad_input():
-    from sprintblur.extraction import background_model
+    from sprintblur.background import occupancy as background_model
 
     with pytest.raises(ValueError, match="voxel_size"):
         background_model(0.0, 0.5, 0.0)
@@ -116,7 +117,7 @@ def test_background_model_refuses_bad_input():
 
 
 def test_voxel_ids_give_the_static_mask_and_bad_ids_are_refused():
-    from sprintblur.extraction import background_model
+    from sprintblur.background import occupancy as background_model
 
     rng = np.random.default_rng(2)
     pts = rng.normal(0, 2, (5000, 3))

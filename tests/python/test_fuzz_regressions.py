@@ -157,7 +157,6 @@ for fn in (read, lambda p: list(iter_chunks(p, chunk_points=3))):
     assert laz_worker.Worker._idle == []
     assert np.array_equal(read(good).points, ref.points)
     assert [w.proc.pid for w in laz_worker.Worker._idle] != [pid]
-assert las._PANICS == 0                                # this process decoded no LAZ itself
 print("CLEAN")
 """
 

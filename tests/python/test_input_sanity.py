@@ -9,7 +9,8 @@ import pytest
 import sprintblur
 from sprintblur import _validation, filters
 from sprintblur import _core
-from sprintblur.extraction import background_mask, extract_runner
+from sprintblur.background import background_mask
+from sprintblur.extraction import extract_runner
 from sprintblur.frames import split_frames
 from sprintblur.pipeline import FrameParameters
 from sprintblur.plausibility import check_track

@@ -26,7 +26,7 @@ def _frame(header, payload=b"") -> bytes:
 
 
 def _points_header(rows=2, **changes):
-    h = {"kind": "ok", "panicked": False, "rows": rows, "device": {}, "metadata": {"format": "laz"},
+    h = {"kind": "ok", "rows": rows, "device": {}, "metadata": {"format": "laz"},
          "metadata_keys": ["format"],
          "arrays": [{"part": "column", "name": "points", "dtype": "<f8", "shape": [rows, 3]},
                     {"part": "column", "name": "times", "dtype": "<f8", "shape": [rows]}]}
@@ -75,8 +75,7 @@ MALFORMED = {
     "not JSON": (_frame(b"\x80\x04\x95 pickled"), "the header is not JSON"),
     "JSON but not an object": (_frame([1, 2]), "a JSON list, not an object"),
     "deeply nested JSON": (_frame(b"[" * 100_000 + b"]" * 100_000), "the header is not JSON"),
-    "unknown kind": (_frame({"kind": "exec", "panicked": False}), "unknown reply kind 'exec'"),
-    "panicked not a bool": (_frame({"kind": "end", "panicked": 1}), "'panicked' is 1"),
+    "unknown kind": (_frame({"kind": "exec"}), "unknown reply kind 'exec'"),
     "object dtype": (_frame(_points_header(arrays=[{"part": "column", "name": "points", "dtype": "|O",
                                                     "shape": [2, 3]}]), b"\0" * 48), "dtype '|O'"),
     "big-endian dtype": (_frame(_points_header(arrays=[{"part": "column", "name": "points", "dtype": ">f8",
@@ -107,10 +106,10 @@ MALFORMED = {
     "unhashable metadata key": (_frame(_points_header(metadata_keys=[["format"]]), _payload()),
                                 "metadata keys do not match"),
     "metadata not an object": (_frame(_points_header(metadata=[1]), _payload()), "without metadata and device"),
-    "arrays on an end": (_frame({"kind": "end", "panicked": False, "arrays": [{}]}), "arrays in a reply of kind 'end'"),
-    "unknown exception type": (_frame({"kind": "error", "panicked": False,
+    "arrays on an end": (_frame({"kind": "end", "arrays": [{}]}), "arrays in a reply of kind 'end'"),
+    "unknown exception type": (_frame({"kind": "error",
                                        "error": {"type": "SystemExit", "message": "x"}}), "without a known exception"),
-    "unhashable exception type": (_frame({"kind": "error", "panicked": False,
+    "unhashable exception type": (_frame({"kind": "error",
                                           "error": {"type": ["ValueError"], "message": "x"}}),
                                   "without a known exception"),
     "a chunk for a read": (_frame(_points_header(kind="chunk"), _payload()), "a reply of kind 'chunk' to a read"),
@@ -134,14 +133,14 @@ def test_a_malformed_chunk_is_a_value_error_too(good_laz, fresh_workers, worker_
     worker_replying(_frame(_points_header(rows=5), _payload(5)))
     with pytest.raises(ValueError, match="5 points, more than the 4 asked for"):
         list(las.iter_las(good_laz, chunk_points=4))
-    worker_replying(_frame({"kind": "dropped", "panicked": False}))
+    worker_replying(_frame({"kind": "dropped"}))
     with pytest.raises(ValueError, match="a reply of kind 'dropped' to a chunk request"):
         list(las.iter_las(good_laz, chunk_points=4))
     assert laz_worker.Worker._idle == []
 
 
 def test_an_error_reply_is_raised_as_its_message(good_laz, fresh_workers, worker_replying):
-    worker_replying(_frame({"kind": "error", "panicked": False,
+    worker_replying(_frame({"kind": "error",
                                    "error": {"type": "ValueError", "message": "x.laz: the reason"}}))
     with pytest.raises(ValueError, match="^x.laz: the reason$"):
         las.read_las(good_laz)
@@ -179,9 +178,9 @@ def test_a_recording_round_trips_through_the_framing():
             "extra3": rng.integers(0, 9, (n, 3)).astype(np.int32)}
     rec = PointRecording(rng.normal(size=(n, 3)), np.sort(rng.uniform(0, 2, n)), reflectivity=rng.integers(0, 255, n),
                          tag=rng.integers(0, 4, n), return_index=rng.integers(0, 2, n), metadata=meta)
-    kind, got, panicked = _through_a_pipe(lambda f: laz_worker.write_reply(f, "chunk", rec, True),
-                                          lambda f: laz_worker.read_reply(f, n))
-    assert (kind, panicked) == ("chunk", True)
+    kind, got = _through_a_pipe(lambda f: laz_worker.write_reply(f, "chunk", rec),
+                                lambda f: laz_worker.read_reply(f, n))
+    assert kind == "chunk"
     assert list(got.metadata) == list(rec.metadata)                       # the same keys, in order
     for k, v in rec.metadata.items():
         if isinstance(v, np.ndarray):
@@ -192,7 +191,7 @@ def test_a_recording_round_trips_through_the_framing():
         assert got.columns()[k].dtype == v.dtype and np.array_equal(got.columns()[k], v), k
     assert set(got.columns()) == set(rec.columns()) and got.device == {}
     with pytest.raises(laz_worker.Malformed, match="more than the 29,999 asked for"):
-        _through_a_pipe(lambda f: laz_worker.write_reply(f, "ok", rec, False), lambda f: laz_worker.read_reply(f, n - 1))
+        _through_a_pipe(lambda f: laz_worker.write_reply(f, "ok", rec), lambda f: laz_worker.read_reply(f, n - 1))
 
 
 def test_an_error_that_is_not_on_the_list_is_sent_as_a_runtime_error():
@@ -201,7 +200,7 @@ def test_an_error_that_is_not_on_the_list_is_sent_as_a_runtime_error():
 
     for err, want in ((UnicodeDecodeError("utf-8", b"\xff", 0, 1, "bad"), ValueError),
                       (KeyError("k"), LookupError), (Odd("odd"), RuntimeError)):
-        kind, got, _ = _through_a_pipe(lambda f: laz_worker.write_reply(f, "error", err, False),
+        kind, got = _through_a_pipe(lambda f: laz_worker.write_reply(f, "error", err),
                                        lambda f: laz_worker.read_reply(f, 0))
         assert kind == "error" and type(got) is want
         assert str(got) == (str(err) if want is not RuntimeError else "Odd: odd")

@@ -13,7 +13,9 @@ import numpy as np
 import pytest
 
 from lvx_oracle import read_lvx
-from sprintblur.live import LiveOptions, LiveSession, LvxStreamWriter, StreamConfig, iter_lvx_packets, run_lvx
+from sprintblur.io.lvx import LvxStreamWriter, iter_lvx_packets
+from sprintblur.live import LiveOptions, LiveSession, StreamConfig
+from sprintblur.replay import run_lvx
 from sprintblur.live.stream import StreamJob
 from sprintblur.livox_sdk import protocol as P
 from sprintblur.livox_sdk.sensor import SensorClient, SensorEmulator
@@ -218,7 +220,35 @@ def test_correct_streaming_refuses_what_is_not_lvx_v1(tmp_path):
     assert r.returncode != 0 and "LVX v1.1" in r.stderr and not (tmp_path / "o").exists()
 
 
-def test_background_learnt_window_by_window_equals_all_at_once():
+def _reference_live_background(pts, sensor, t, size, window, fraction, angle_deg):
+    """The live background by numpy alone: per window the cells each grid holds, a cell static when
+    held in >= fraction of the windows; a view cell also counts through a range bin either side."""
+    win = np.floor(t / window).astype(np.int64)
+    angle = np.radians(angle_deg)
+
+    def view_cells(s):
+        rng = np.linalg.norm(s, axis=1)
+        az, el = np.arctan2(s[:, 1], s[:, 0]), np.arctan2(s[:, 2], np.hypot(s[:, 0], s[:, 1]))
+        return np.floor(np.stack([az / angle, el / angle, rng / size], axis=1)).astype(np.int64)
+
+    grids = (np.floor(pts / size).astype(np.int64), view_cells(sensor))
+    statics = []
+    for cells in grids:
+        count = {}
+        for w in np.unique(win):
+            for c in {tuple(c) for c in cells[win == w]}:
+                count[c] = count.get(c, 0) + 1
+        statics.append({c for c, n in count.items() if n >= fraction * np.unique(win).size})
+
+    def mask(q_track, q_sensor):
+        vox = [tuple(c) in statics[0] for c in np.floor(q_track / size).astype(np.int64)]
+        view = [any((c[0], c[1], c[2] + d) in statics[1] for d in (-1, 0, 1)) for c in view_cells(q_sensor)]
+        return np.array(vox) | np.array(view)
+
+    return mask
+
+
+def test_background_learnt_window_by_window_equals_a_numpy_reference():
     from sprintblur.background import BackgroundModel, OccupancyLearner
 
     rng = np.random.default_rng(3)
@@ -229,19 +259,31 @@ def test_background_learnt_window_by_window_equals_all_at_once():
     mover = rng.random(n) < 0.2                     # a body crossing the scene: never static
     pts[mover] = np.c_[-4 + 8 * t[mover], np.zeros(mover.sum()), np.ones(mover.sum())]
     sensor = pts + [10.0, 0.0, -0.8]
+    sensor[::7] *= 3.0                              # far returns, for the view grid
+    ref = _reference_live_background(pts, sensor, t, 0.15, 0.2, 0.5, 0.25)
+    query_track = np.r_[pts, rng.uniform(-6, 6, (3000, 3))]
+    query_sensor = np.r_[sensor, query_track[n:] * 2.5 + [10.0, 0.0, -0.8]]
+    expected = ref(query_track, query_sensor)
     whole = BackgroundModel.learn(pts, sensor, t, 0.15, 0.2, 0.5)
+    # In packets: the first window counted, then late points of it (reordered on the wire), then the rest.
     inc = OccupancyLearner(0.15, 0.2, 0.5)
-    late = np.flatnonzero(t < 0.2)[::50]            # points of the first window arriving at the end
-    order = np.r_[np.setdiff1d(np.arange(n), late), late]
-    for chunk in np.array_split(order, 37):
+    first = np.flatnonzero(t < 0.2)
+    late = first[::9]
+    inc.add(pts[np.setdiff1d(first, late)], sensor[np.setdiff1d(first, late)], t[np.setdiff1d(first, late)])
+    inc.reduce_before(0.2)
+    inc.add(pts[late], sensor[late], t[late])
+    for chunk in np.array_split(np.arange(first.size, n), 37):
         inc.add(pts[chunk], sensor[chunk], t[chunk])
         inc.reduce_before(float(t[chunk].max()))
-    assert len(inc._keys[0]) == 2                   # the first window reduced, then its late points
     model = inc.model()
-    assert whole.static.size > 0 and whole.static_view.size > 0
-    assert np.array_equal(model.static, whole.static) and np.array_equal(model.static_view, whole.static_view)
+    assert model.windows == whole.windows == 5
+    assert 0 < expected.sum() < expected.size
+    np.testing.assert_array_equal(whole.mask(query_track, query_sensor), expected)
+    np.testing.assert_array_equal(model.mask(query_track, query_sensor), expected)
     assert not model.mask(pts[mover], sensor[mover]).all()
     assert model.mask(pts[~mover], sensor[~mover]).mean() > 0.9
+    # A point beyond the core's range is never background, and refuses nothing.
+    assert not model.mask(np.array([[2e7, 0, 0]]), np.array([[2e7, 0, 0]])).any()
 
 
 def test_sprint_curve_from_the_last_window_fits_as_the_batch_fit():
@@ -289,18 +331,22 @@ def test_cell_clusters_never_merge_what_the_points_keep_apart():
     assert cell_clusters(np.zeros((0, 3)), 0.25, 3).size == 0
 
 
-def test_background_cell_table_dense_and_searched_agree():
-    from sprintblur.background import _CellTable, _cells, _pack
+def test_occupancy_neighbour_axis_equals_a_numpy_reference():
+    from sprintblur.background import occupancy
 
     rng = np.random.default_rng(2)
     pts = rng.uniform(-3, 3, (4000, 3))
-    cells, ok = _cells(pts, 0.15)
-    keys = np.unique(_pack(cells[:1500]))
-    query, qok = _cells(rng.uniform(-4, 4, (20000, 3)), 0.15)
-    for dilate in (False, True):
-        dense, searched = _CellTable(keys, dilate), _CellTable(keys, dilate, max_cells=1)
-        assert dense.table is not None and searched.table is None
-        a, b = dense.contains(query, qok), searched.contains(query, qok)
-        assert np.array_equal(a, b) and 0 < a.sum() < a.size
-    assert _CellTable(keys).contains(cells[:1500], ok[:1500]).all()
-    assert not _CellTable(np.zeros(0, np.int64)).contains(query, qok).any()
+    model = occupancy(0.15, 1.0, 0.0)
+    model.add(pts[:1500], np.full(1500, 0.5))
+    cells = {tuple(c) for c in np.floor(pts[:1500] / 0.15).astype(np.int64)}
+    query = rng.uniform(-4, 4, (20000, 3))
+    qc = np.floor(query / 0.15).astype(np.int64)
+    for axis in (-1, 0, 2):
+        steps = (0,) if axis < 0 else (-1, 0, 1)
+        unit = np.eye(3, dtype=np.int64)[max(axis, 0)]
+        ref = np.array([any(tuple(c + d * unit) in cells for d in steps) for c in qc])
+        got = model.static_mask(query, 1.0, neighbour_axis=axis)
+        np.testing.assert_array_equal(got, ref)
+        assert 0 < got.sum() < got.size
+    with pytest.raises(ValueError, match="neighbour_axis"):
+        model.static_mask(query, 1.0, neighbour_axis=3)

@@ -25,7 +25,7 @@ def _same_extraction(res, ref, p, t):
         np.testing.assert_array_equal(f.source_indices, s)
         np.testing.assert_array_equal(f.points, p[s])
         np.testing.assert_array_equal(f.times, t[s])
-    assert res.mask is None and res.background is None
+    assert res.mask is None and ref.mask is not None
     assert res.points_seen == len(t) and res.runner_count == ref.mask.sum()
 
 
@@ -47,14 +47,29 @@ def test_pieces_with_a_lane_box_a_later_start_and_fewer_frames(default_rec):
     _same_extraction(res, ref, p, t)
 
 
-def test_streams_that_must_be_taken_whole_say_so(default_rec):
+def test_short_streams_bad_times_and_empty_streams(default_rec):
     p, t = default_rec.points_track(), default_rec.times
     short = t < t[0] + 2.9          # under six windows of 0.5 s: the windows shrink with the length
-    assert extract_runner_pieces(_pieces(p[short], t[short], 100_000)) is None
+    ref = extract_runner(p[short], t[short])
+    # Kept between the passes or read twice: the background counted again with the shorter windows.
+    for keep in (4_000_000, 0):
+        _same_extraction(extract_runner_pieces(_pieces(p[short], t[short], 100_000), keep_points=keep), ref,
+                         p[short], t[short])
+    from sprintblur.background import background_mask
+
+    span = float(t[short][-1] - t[short][0])
+    kept = np.concatenate(ref.frame_indices)
+    assert not background_mask(p[short], t[short], window=span / 6)[kept].any()
     back = t.copy()
     back[500_000:] -= 0.2           # the times go back between two pieces
-    assert extract_runner_pieces(_pieces(p, back, 500_000)) is None
-    assert extract_runner_pieces(lambda: iter(())) is None
+    with pytest.raises(ValueError, match=r"non-decreasing: times\[500000\]"):
+        extract_runner_pieces(_pieces(p, back, 500_000))
+    back = t.copy()
+    back[700_000:] -= 0.2           # ... and within one
+    with pytest.raises(ValueError, match=r"non-decreasing: times\[200000\].*piece from point 500000"):
+        extract_runner_pieces(_pieces(p, back, 500_000))
+    empty = extract_runner_pieces(lambda: iter(()))
+    assert empty.points_seen == 0 and empty.frames == [] and empty.centroids.shape == (0, 3)
     with pytest.raises(ValueError, match="after the last time"):
         extract_runner_pieces(_pieces(p, t, 400_000), t0=float(t[-1]) + 1.0)
 
@@ -97,8 +112,8 @@ def test_the_study_in_pieces_equals_the_study_whole(default_rec):
             np.testing.assert_array_equal(getattr(ra.params, col), getattr(rb.params, col))
 
 
-def test_pieces_are_for_the_extraction_selection_only(default_rec):
+def test_one_source_at_a_time(default_rec):
     with pytest.raises(ValueError, match="not several"):
         run_study(default_rec, pieces=lambda: iter(()))
-    with pytest.raises(ValueError, match="'extraction' selection"):
+    with pytest.raises(ValueError, match="no runner points"):
         run_study(pieces=lambda: iter(()), selection="given")

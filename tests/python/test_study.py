@@ -7,7 +7,7 @@ import sprintblur
 from sprintblur.config import ChainConfig
 from sprintblur.methods import DESKEW_METHODS, METHODS, REGISTRY, parse_methods
 from sprintblur.pipeline import process_sequence
-from sprintblur.study import SELECTIONS, run_study, select
+from sprintblur.study import SELECTIONS, run_study, select, Source
 from sprintblur.sim.synthetic import runner_stream, scene_stream
 
 
@@ -70,8 +70,8 @@ def test_study_on_points_finds_the_runner_and_names_its_input():
     assert study.geometry is None and study.recognition is None
     # Extraction hands its frames on: the chain's frames are the extracted runner points.
     chosen = np.concatenate([f.source_indices for f in study.selection.frames])
-    assert np.array_equal(np.sort(chosen), np.flatnonzero(study.selection.mask))
-    assert is_runner[study.selection.mask].mean() > 0.9
+    assert np.array_equal(np.sort(chosen), np.sort(np.concatenate(study.extraction.frame_indices)))
+    assert is_runner[chosen].mean() > 0.9
     given = run_study(points=pts[is_runner], times=t[is_runner], methods=["proposed"], selection="given")
     assert given.selection.caption.startswith("input: every point given")
 
@@ -80,9 +80,11 @@ def test_simulator_selections_need_a_simulated_recording(stream):
     pts, t = stream
     for name in ("labels", "region"):
         with pytest.raises(ValueError, match="needs a simulated recording"):
-            select(points=pts, times=t, selection=name)
+            select(Source.of(points=pts, times=t), selection=name)
     with pytest.raises(ValueError, match="selection must be one of"):
-        select(points=pts, times=t, selection="everything")
+        select(Source.of(points=pts, times=t), selection="everything")
+    with pytest.raises(ValueError, match="not a ndarray"):
+        select(pts, "extraction")
     with pytest.raises(ValueError, match="geometry against the truth needs a simulated recording"):
         run_study(points=pts, times=t, selection="given", geometry=True)
     assert set(SELECTIONS) == {"labels", "region", "extraction", "given"}

@@ -34,8 +34,10 @@ class VoxelOccupancy {
 
   std::uint64_t windows() const;
   std::size_t voxels() const;
-  // out[i] = 1 where point i's voxel was occupied in >= fraction * windows() windows.
-  void static_mask(CloudView cloud, double fraction, std::uint8_t* out) const;
+  // out[i] = 1 where point i's voxel was occupied in >= fraction * windows() windows; with
+  // neighbour_axis 0, 1 or 2, also where the voxel one step either way along that axis was (a
+  // surface on a cell boundary: the view grid's range bins). -1: the voxel alone.
+  void static_mask(CloudView cloud, double fraction, std::uint8_t* out, int neighbour_axis = -1) const;
   // How many windows point i's voxel was occupied in (0 for a voxel never added).
   void window_counts(CloudView cloud, std::uint32_t* out) const;
 

@@ -17,7 +17,7 @@ def load_and_run(args, methods):
     ``InputOptions``), with ``methods``. A recording the runner is to be found in, in a format read
     chunk by chunk, is read in pieces: memory does not grow with its length."""
     from ..io.read import STREAMED_FORMATS, detect_format
-    from ..study import run_study
+    from ..study import Source, run_study
 
     opts = args if isinstance(args, InputOptions) else InputOptions.from_args(args)
     fmt = opts.format or detect_format(opts.path)
@@ -25,12 +25,7 @@ def load_and_run(args, methods):
     pieces = _track_pieces(opts, fmt, chunked)
     kw = dict(methods=methods, config=opts.chain, extraction=opts.extraction(),
               check_plausible=opts.check_plausible)
-    if chunked:
-        study = run_study(pieces=pieces, **kw)
-    else:
-        pts, t = next(iter(pieces()))
-        study = run_study(points=pts, times=t, selection="extraction" if opts.extract else "given",
-                          t0=float(t.min()), **kw)
+    study = run_study(Source(pieces), selection="extraction" if opts.extract else "given", **kw)
     study.mounting = pieces.mounting
     return study
 

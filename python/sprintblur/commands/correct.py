@@ -63,7 +63,8 @@ def streaming_config(args, path):
     """The streaming job's configuration from correct's options: method, mount (--mount,
     --track-axes, else the file's extrinsics, else the default), chain config, lane box, extraction."""
     from ..extraction import ExtractionConfig
-    from ..live.stream import StreamConfig, lvx_mounting
+    from ..config import StreamConfig
+    from ..replay import lvx_mounting
     from ..mounting import Mounting
 
     opts = InputOptions.from_args(args, path)
@@ -78,7 +79,7 @@ def streaming_config(args, path):
 
 
 def run_streaming(args) -> int:
-    from ..live.stream import write_lvx_frames
+    from ..replay import write_lvx_frames
     from .inputs import check_input_file
 
     path = check_input_file(args.input)

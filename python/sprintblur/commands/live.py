@@ -38,7 +38,7 @@ def add_stream_options(p) -> None:
 
 def stream_config(args):
     from ..extraction import ExtractionConfig
-    from ..live.stream import StreamConfig
+    from ..config import StreamConfig
     from ..mounting import Mounting
     from .inputs import InputOptions
 
@@ -117,9 +117,9 @@ def run(args) -> int:
 
 def _from_file(args, cfg) -> int:
     """The streaming job over a recording, at once: the code of ``sprintblur correct --streaming``
-    (``live.stream.write_lvx_frames``), its frames written to DIR/frames/ as live lays them out."""
+    (``replay.write_lvx_frames``), its frames written to DIR/frames/ as live lays them out."""
     from ..live.receiver import FRAMES_DIR
-    from ..live.stream import write_lvx_frames
+    from ..replay import write_lvx_frames
     from .inputs import check_input_file
 
     path = check_input_file(args.from_file)

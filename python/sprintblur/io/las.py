@@ -318,17 +318,7 @@ def _refused_as_value_error(laspy, path):
     except BaseException as e:
         if not _is_backend_panic(e):
             raise
-        global _PANICS
-        _PANICS += 1
         raise ValueError(f"{path}: cannot read LAZ (the LAZ backend failed: {e})") from None
-
-
-# Panics of the LAZ backend in this process (a worker's count: the calling process decodes no LAZ).
-_PANICS = 0
-
-
-def panicked() -> bool:
-    return _PANICS > 0
 
 
 def _compressed(path) -> bool:

@@ -115,15 +115,13 @@ def _read_array(f, entry, rows: int, part: str, name: str) -> np.ndarray:
 
 
 def read_reply(f, max_rows: int):
-    """(kind, value, panicked) from the worker: value a PointRecording ("ok", "chunk"), an exception
+    """(kind, value) from the worker: value a PointRecording ("ok", "chunk"), an exception
     to raise ("error") or None. Raises EOFError when the worker closed the stream before a reply,
     Malformed when a reply breaks the framing or holds more than ``max_rows`` points."""
     header = read_header(f)
-    kind, panicked = header.get("kind"), header.get("panicked")
+    kind = header.get("kind")
     if not isinstance(kind, str) or kind not in _REPLY_KINDS:
         raise Malformed(f"unknown reply kind {_shown(kind)}")
-    if type(panicked) is not bool:
-        raise Malformed(f"'panicked' is {_shown(panicked)}, not true or false")
     arrays = header.get("arrays", [])
     if kind not in ("ok", "chunk") and arrays:
         raise Malformed(f"arrays in a reply of kind {kind!r}")
@@ -132,10 +130,10 @@ def read_reply(f, max_rows: int):
         if not isinstance(err, dict) or not isinstance(err.get("message"), str) or \
                 not isinstance(err.get("type"), str) or err["type"] not in _EXCEPTIONS:
             raise Malformed(f"an error reply without a known exception type and a message: {_shown(err)}")
-        return kind, _EXCEPTIONS[err["type"]](err["message"]), panicked
+        return kind, _EXCEPTIONS[err["type"]](err["message"])
     if kind not in ("ok", "chunk"):
-        return kind, None, panicked
-    return kind, _read_recording(f, header, arrays, max_rows), panicked
+        return kind, None
+    return kind, _read_recording(f, header, arrays, max_rows)
 
 
 def _read_recording(f, header, arrays, max_rows) -> PointRecording:
@@ -171,8 +169,8 @@ def _read_recording(f, header, arrays, max_rows) -> PointRecording:
         raise Malformed(f"not a recording ({e})") from None
 
 
-def write_reply(f, kind, value, panicked):
-    header = {"kind": kind, "panicked": bool(panicked)}
+def write_reply(f, kind, value):
+    header = {"kind": kind}
     arrays = []
     if kind == "error":
         t = next((c for c in type(value).__mro__ if _EXCEPTIONS.get(c.__name__) is c), None)
@@ -270,7 +268,7 @@ class Worker:
         w = cls._take()
         request = {"op": "read", "path": path, "max_points": max_points, "limits": cls._limits(limits)}
         rows = limits.max_points if max_points is None else min(max_points, limits.max_points)
-        kind, value, _ = w._ask(path, request, rows)
+        kind, value = w._ask(path, request, rows)
         if kind not in ("ok", "error"):
             w._unexpected(path, kind, "a read")
         w._give_back()
@@ -290,7 +288,7 @@ class Worker:
         rows, done = min(chunk_points, limits.max_points), False
         try:
             while True:
-                kind, value, _ = w._ask(path, request, rows)
+                kind, value = w._ask(path, request, rows)
                 request = {"op": "next"}
                 if kind in ("error", "end"):
                     done = True

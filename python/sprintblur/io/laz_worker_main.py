@@ -42,7 +42,6 @@ def worker_main():
         except Exception as e:   # noqa: BLE001 - sent back and raised there
             chunks, reply = None, ("error", e)
         try:
-            laz_worker.write_reply(wfile, *reply, las.panicked())
+            laz_worker.write_reply(wfile, *reply)
         except (TypeError, ValueError) as e:   # something in the reply the framing cannot carry
-            laz_worker.write_reply(wfile, "error", RuntimeError(f"the LAZ worker cannot send its reply: {e}"),
-                                   las.panicked())
+            laz_worker.write_reply(wfile, "error", RuntimeError(f"the LAZ worker cannot send its reply: {e}"))

@@ -212,3 +212,23 @@ def decode_imu(records, package_ns) -> np.ndarray:
     for n in records.dtype.names:
         out[n] = records[n]
     return out
+
+
+def decode_packets(packets, interval_ns):
+    """Runs of same-type point packets (``livox_sdk.DataPacket``, IMU ones skipped) decoded at once:
+    yields ((first, end) positions of the run, points (P * n, 3) in sensor axes, each point's ns,
+    each packet's ns (P,), points a packet). ``interval_ns``: ns between points, or a callable
+    data type -> ns."""
+    i = 0
+    while i < len(packets):
+        dt = packets[i].data_type
+        j = i
+        while j < len(packets) and packets[j].data_type == dt:
+            j += 1
+        if dt != IMU_DATA_TYPE:
+            rdt, n = record_layout(dt)
+            recs = np.frombuffer(b"".join(p.raw[DATA_HEADER.size:] for p in packets[i:j]), dtype=rdt).reshape(j - i, n)
+            ts = np.array([p.timestamp_ns for p in packets[i:j]], dtype=np.int64)
+            step = interval_ns(dt) if callable(interval_ns) else interval_ns
+            yield (i, j), decode_records(recs, dt)["points"], point_times_ns(ts, n, RETURNS[dt], step), ts, n * RETURNS[dt]
+        i = j

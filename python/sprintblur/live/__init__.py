@@ -1,8 +1,7 @@
-"""Live input from a Livox sensor: the UDP receiver, the streaming job (background, runner, 50 ms
-frames, the chain) and the LVX recording written as the packets arrive."""
-from ..io.lvx import LvxStreamWriter, iter_lvx_packets
-from .receiver import LiveOptions, LiveSession, PacketStats
-from .stream import StreamConfig, StreamFrame, StreamJob, run_lvx
+"""Live input from a Livox sensor: the UDP session (``receiver``: packets in, the raw stream kept as
+LVX v1.1, frames out) and the streaming job (``stream``: packets -> 50 ms frames -> the per-frame
+step)."""
+from .receiver import LiveOptions, LiveSession
+from .stream import StreamConfig, StreamFrame, StreamJob
 
-__all__ = ["LvxStreamWriter", "LiveOptions", "LiveSession", "PacketStats", "StreamConfig", "StreamFrame",
-           "StreamJob", "iter_lvx_packets", "run_lvx"]
+__all__ = ["LiveOptions", "LiveSession", "StreamConfig", "StreamFrame", "StreamJob"]

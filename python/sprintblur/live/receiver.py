@@ -1,14 +1,12 @@
-"""The live session: a UDP socket taking Livox SDK v1 data packets -> the raw stream kept as LVX
-v1.1 as it arrives -> the streaming job on another thread -> frames written as they complete,
-a status line, ``summary.json`` at the end.
-
-The receiving thread does only the cheap part (parse the header, count, write the raw packet to
-the recording, queue it), so a processing backlog never loses packets; the socket's receive
-buffer is enlarged for the same reason.
+"""The live session: Livox SDK v1 data packets on a UDP socket -> the raw stream kept as LVX v1.1
+as it arrives -> the streaming job -> frames written as they complete, a status line,
+``summary.json`` at the end. The receiving thread does only the cheap part (parse the header,
+count, record, queue), and the socket's buffer is enlarged, so a processing backlog loses no packet.
 """
 from __future__ import annotations
 
 import collections
+import contextlib
 import json
 import math
 import os
@@ -21,69 +19,13 @@ from typing import Optional
 
 import numpy as np
 
-from ..io.lvx import DeviceInfo
+from ..io.lvx import DeviceInfo, LvxStreamWriter
 from ..io.writers import FORMATS
 from ..livox_sdk import protocol as P
-from ..io.lvx import LvxStreamWriter
-from .stream import RESTART_BACK_NS, RESTART_GAP_NS, StreamConfig, StreamJob
+from ..livox_sdk.packet_stats import PacketStats
+from .stream import StreamConfig, StreamJob
 
-RECORDING_NAME = "recording.lvx"
-FRAMES_DIR = "frames"
-
-
-class PacketStats:
-    """Counts per stream (slot, LiDAR id, data type). Lost packets come from the timestamps: a
-    segment from its first to its last packet should hold ``span / period + 1`` packets (period:
-    points a packet x point interval); those not received are lost. A packet older than the
-    newest is ``reordered``; one already seen a ``duplicate`` (dropped). A jump back of more than
-    1 s or ahead by more than 5 s starts a new segment (``restarts``)."""
-
-    def __init__(self, interval_ns: Optional[int] = None, device_type: Optional[int] = None):
-        self.interval_ns, self.device_type = interval_ns, device_type
-        self.packets = self.points = self.bad = self.duplicates = self.reordered = self.restarts = 0
-        self.imu = 0
-        self._streams: dict = {}
-        self._closed_lost = 0
-
-    def interval(self, data_type: int) -> int:
-        return self.interval_ns or P.interval_for(data_type, self.device_type)
-
-    def add(self, pk: P.DataPacket) -> bool:
-        """Count one packet; False for a duplicate (to be dropped)."""
-        if pk.data_type == 6:
-            self.imu += 1
-            self.packets += 1
-            return True
-        key = (pk.slot, pk.lidar_id, pk.data_type)
-        ts = pk.timestamp_ns
-        seg = self._streams.get(key)
-        if seg is not None and (ts < seg["max"] - RESTART_BACK_NS or ts > seg["max"] + RESTART_GAP_NS):
-            self._closed_lost += self._lost(seg)
-            self.restarts += 1
-            seg = None
-        if seg is None:
-            seg = self._streams[key] = {"min": ts, "max": ts, "seen": set(),
-                                        "period": P.packet_period_ns(pk.data_type, self.interval(pk.data_type))}
-        if ts in seg["seen"]:
-            self.duplicates += 1
-            return False
-        if ts < seg["max"]:
-            self.reordered += 1
-        seg["seen"].add(ts)
-        seg["min"], seg["max"] = min(seg["min"], ts), max(seg["max"], ts)
-        self.packets += 1
-        _, n = P.lp.record_layout(pk.data_type)
-        self.points += n * P.lp.RETURNS[pk.data_type]
-        return True
-
-    @staticmethod
-    def _lost(seg) -> int:
-        expected = int(round((seg["max"] - seg["min"]) / seg["period"])) + 1
-        return max(expected - len(seg["seen"]), 0)
-
-    @property
-    def lost(self) -> int:
-        return self._closed_lost + sum(self._lost(s) for s in list(self._streams.values()))
+RECORDING_NAME, FRAMES_DIR = "recording.lvx", "frames"   # what a session folder holds
 
 
 @dataclass
@@ -119,13 +61,9 @@ class LiveSession:
         self.stats = PacketStats(options.interval_ns, options.device.device_type)
         self.queue: collections.deque = collections.deque()
         self.stop = threading.Event()
-        self.received_any = threading.Event()
-        self.last_packet = None
-        self.sensor_info = None
-        self.written = []
+        self.last_packet = self.sensor_info = None
         self.write_errors = 0
 
-    # --------------------------------------------------------------- threads
     def _receive(self, sock, writer):
         sock.settimeout(0.1)
         while not self.stop.is_set():
@@ -145,7 +83,6 @@ class LiveSession:
                 continue
             writer.add(data, pk.timestamp_ns)
             self.last_packet = wall
-            self.received_any.set()
             self.queue.append((pk, wall))
 
     def _write_frame(self, frame):
@@ -154,45 +91,34 @@ class LiveSession:
         name = os.path.join(self.out, FRAMES_DIR, f"frame_{frame.index:05d}{FORMATS[self.opt.frame_format]}")
         try:
             write_recording(name, {"points": frame.points}, format=self.opt.frame_format)
-            self.written.append(name)
         except (OSError, ValueError):
             self.write_errors += 1
 
-    # --------------------------------------------------------------- run
     def run(self) -> dict:
         opt = self.opt
         os.makedirs(os.path.join(self.out, FRAMES_DIR), exist_ok=True)
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 8 << 20)
         sock.bind(tuple(opt.listen))
-        data_port = sock.getsockname()[1]
         client = None
         writer = LvxStreamWriter(os.path.join(self.out, RECORDING_NAME), opt.device,
                                  int(round(self.cfg.chain.frame_duration * 1e3)))
         job = StreamJob(self.cfg, on_frame=self._write_frame)
         rx = threading.Thread(target=self._receive, args=(sock, writer), name="live-receive", daemon=True)
-        t_start = time.monotonic()
-        cpu0 = time.process_time()
+        t_start, cpu0 = time.monotonic(), time.process_time()
         try:
             if opt.sensor is not None:
-                from ..livox_sdk.sensor import SensorClient, wait_for_broadcast
+                from ..livox_sdk.sensor import SensorClient
 
-                self.sensor_info = wait_for_broadcast(opt.sensor, opt.discovery_port, opt.discovery_timeout)
-                client = SensorClient(opt.sensor, data_port, sensor_port=opt.sensor_port,
-                                      host_ip=opt.listen[0] if opt.listen[0] not in ("", "0.0.0.0") else None)
-                client.connect()
+                client, self.sensor_info = SensorClient.start(
+                    opt.sensor, sock.getsockname()[1], sensor_port=opt.sensor_port, discovery_port=opt.discovery_port,
+                    discovery_timeout=opt.discovery_timeout, host_ip=opt.listen[0])
             rx.start()
             if client is not None:
                 client.sampling(True)
-            end = t_start + opt.duration
-            next_status = t_start + opt.status_every
-            last_drain = -math.inf
-            while True:
-                now = time.monotonic()
-                if now >= end:
-                    break
-                if opt.idle_stop is not None and self.last_packet is not None and now - self.last_packet > opt.idle_stop:
-                    break
+            next_status, last_drain = t_start + opt.status_every, -math.inf
+            while (now := time.monotonic()) < t_start + opt.duration and not (
+                    opt.idle_stop is not None and self.last_packet is not None and now - self.last_packet > opt.idle_stop):
                 # Packets go to the job in bulk (a frame closes only once a packet 10 ms past its end
                 # is in, so draining more often gains nothing and costs numpy calls per packet).
                 if self.queue and now - last_drain >= opt.drain_every:
@@ -205,10 +131,8 @@ class LiveSession:
                     next_status += opt.status_every
         finally:
             if client is not None:
-                try:
+                with contextlib.suppress(ConnectionError, OSError):
                     client.sampling(False)
-                except (ConnectionError, OSError):
-                    pass
             self.stop.set()
             rx.join(timeout=2.0)
             sock.close()
@@ -217,21 +141,17 @@ class LiveSession:
             recording = writer.close()
             if client is not None:
                 client.close()
-        elapsed = time.monotonic() - t_start
-        cpu = time.process_time() - cpu0
+        elapsed, cpu = time.monotonic() - t_start, time.process_time() - cpu0
         self._status(job, elapsed, final=True)
         return self._summary(job, recording, elapsed, cpu, client)
 
     def _drain(self, job):
-        items = []
-        while self.queue:
-            items.append(self.queue.popleft())
+        items = [self.queue.popleft() for _ in range(len(self.queue))]
         if items:
             job.add_packets([pk for pk, _ in items], self.stats.interval, [w for _, w in items])
 
     def _status(self, job, elapsed, final=False):
-        stream = self.opt.status if self.opt.status is not None else sys.stderr
-        s = self.stats
+        stream, s = self.opt.status if self.opt.status is not None else sys.stderr, self.stats
         last = job.frames[-1] if job.frames else None
         lat = f"{1e3 * last.latency_s:.0f} ms" if last is not None else "-"
         speed = f"{last.speed:.1f} m/s" if last is not None and np.isfinite(last.speed) else "-"
@@ -246,31 +166,26 @@ class LiveSession:
         from ..io.atomic import atomic_open
         from ..io.writers import write_table
 
-        frames = job.frames
+        frames, s = job.frames, self.stats
         if frames:
             write_table(os.path.join(self.out, FRAMES_DIR, "frames"), job.parameters(),
                         extra={"method": self.cfg.method, "format": self.opt.frame_format})
         # Frames held for the background or the first window wait by design; frames closed when the
-        # stream ended waited for it to end (no later packet showed them complete): both apart.
+        # stream ended waited for it to end (no later packet showed it complete): both apart.
         steady = [1e3 * f.latency_s for f in frames if not f.held and not f.at_end]
-        allv = [1e3 * f.latency_s for f in frames]
-
-        def pct(v, q):
-            return float(np.percentile(v, q)) if v else None
-
-        s = self.stats
+        every = [1e3 * f.latency_s for f in frames]
+        speeds = [f.speed for f in frames if np.isfinite(f.speed)]
         summary = {
             "packets": s.packets, "points": s.points, "lost_packets": s.lost, "bad_packets": s.bad,
             "duplicate_packets": s.duplicates, "reordered_packets": s.reordered, "late_packets": job.late,
-            "restarts": s.restarts, "imu_packets": s.imu,
-            "frames": len(frames), "frames_closed": job.frames_closed, "frames_without_runner": job.frames_without_runner,
-            "frames_held": sum(f.held for f in frames), "frames_at_end": sum(f.at_end for f in frames),
-            "frame_write_errors": self.write_errors,
-            "latency_ms_p50": pct(steady, 50), "latency_ms_p99": pct(steady, 99), "latency_ms_max": max(steady, default=None),
-            "latency_ms_p99_all_frames": pct(allv, 99),
-            "top_speed_m_s": float(np.nanmax([f.speed for f in frames])) if any(np.isfinite(f.speed) for f in frames) else None,
-            "method": self.cfg.method, "seconds": elapsed, "cpu_seconds": cpu, "cpu_share": cpu / max(elapsed, 1e-9),
-            "process_cpu_seconds": job.process_seconds, "chain_fallbacks": job.chain_fallbacks,
+            "restarts": s.restarts, "imu_packets": s.imu, "frames": len(frames), "frames_closed": job.frames_closed,
+            "frames_without_runner": job.step.without_runner, "frames_held": sum(f.held for f in frames),
+            "frames_at_end": sum(f.at_end for f in frames), "frame_write_errors": self.write_errors,
+            "latency_ms_p50": _pct(steady, 50), "latency_ms_p99": _pct(steady, 99),
+            "latency_ms_max": max(steady, default=None), "latency_ms_p99_all_frames": _pct(every, 99),
+            "top_speed_m_s": float(max(speeds)) if speeds else None, "method": self.cfg.method,
+            "seconds": elapsed, "cpu_seconds": cpu, "cpu_share": cpu / max(elapsed, 1e-9),
+            "process_cpu_seconds": job.process_seconds, "chain_fallbacks": job.step.fallbacks,
             "recording": os.path.basename(recording), "frames_dir": FRAMES_DIR,
             "sensor": None if self.opt.sensor is None else {
                 "ip": self.opt.sensor, "discovered": self.sensor_info, "heartbeats": client.heartbeats if client else 0,
@@ -279,3 +194,7 @@ class LiveSession:
         with atomic_open(os.path.join(self.out, "summary.json"), "w", encoding="utf-8") as f:
             json.dump(summary, f, indent=1)
         return summary
+
+
+def _pct(values, q):
+    return float(np.percentile(values, q)) if values else None

@@ -112,6 +112,18 @@ class SensorClient:
             if len(ack.payload) >= 2:
                 self.work_state = ack.payload[1]
 
+    @classmethod
+    def start(cls, sensor_ip: str, data_port: int, *, sensor_port: int = P.SENSOR_COMMAND_PORT,
+              discovery_port: int = P.BROADCAST_PORT, discovery_timeout: float = 3.0,
+              host_ip: Optional[str] = None):
+        """Wait for the sensor's broadcast, hand-shake (data to ``data_port``) and start sampling:
+        (the client, what the broadcast said or None)."""
+        info = wait_for_broadcast(sensor_ip, discovery_port, discovery_timeout)
+        client = cls(sensor_ip, data_port, sensor_port=sensor_port,
+                     host_ip=host_ip if host_ip not in ("", "0.0.0.0") else None)
+        client.connect()
+        return client, info
+
     def sampling(self, start: bool) -> None:
         self._ok(self._request(lambda s: P.sampling_request(s, start), (P.GENERAL, P.ID_SAMPLING)),
                  "start of sampling" if start else "stop of sampling")
@@ -261,7 +273,7 @@ def pace(packets: Iterable, rate: float = 1.0, pause=None):
     each packet, returns False to stop; while it blocks the clock is held."""
     if not rate > 0:
         raise ValueError(f"rate must be > 0, got {rate!r}")
-    base_ns = start = None
+    base_ns = start = last_ns = None
     for raw, ns in packets:
         if pause is not None:
             t_before = time.monotonic()

@@ -12,8 +12,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import least_squares
-
 from .. import sprint_model
 
 # Two-sided 95 % normal quantile.
@@ -105,9 +103,9 @@ def fit_sprint(t, x, f_scale: float = 0.05) -> SprintFit:
     best = None
     for tau0 in (0.8, 1.2, 1.8):
         p0 = np.array([x_start, t0_guess, slope * 1.02, tau0])
-        r = least_squares(lambda p: position(t, *p) - x, p0, loss="soft_l1", f_scale=f_scale,
-                          bounds=([-np.inf, t[0] - 5.0, 0.5, 0.05], [np.inf, t[-1], 20.0, 10.0]),
-                          x_scale=[1.0, 0.1, 1.0, 0.1])
+        r = sprint_model.fit_bounded(lambda p: position(t, *p) - x, p0, [-np.inf, t[0] - 5.0, 0.5, 0.05],
+                                     [np.inf, t[-1], 20.0, 10.0], loss="soft_l1", f_scale=f_scale,
+                                     x_scale=[1.0, 0.1, 1.0, 0.1], check=False)
         if best is None or r.cost < best.cost:
             best = r
     p = best.x
