@@ -113,18 +113,23 @@ def fit_displacement_curve(t, displacement, form: str = "sprint", frame_duration
     def model(tt, v_max, tau, t_start):
         return sprint_model.frame_displacement(tt, frame_duration, v_max, tau, t_start)
 
-    # Start from the top speed seen and a typical sprinter's tau (field notes: 1.0-1.4 s).
-    top = float(np.percentile(d, 95)) / frame_duration
-    span = float(t.max() - t.min())
-    p0 = [max(top, 0.1), 1.2, float(t.min()) - 0.05]
-    lower = [0.0, 0.05, float(t.min()) - max(span, 1.0)]
-    upper = [max(4.0 * top, 1.0), 20.0, float(t.max())]
-    p0 = np.clip(p0, np.add(lower, 1e-9), np.subtract(upper, 1e-9))
+    p0, lower, upper = _sprint_curve_start(t, d, frame_duration)
     params = sprint_model.fit_bounded(lambda p: model(t, *p) - d, p0, lower, upper, max_nfev=20000).x
     resid = d - model(t, *params)
     return DisplacementCurve("sprint", {"v_max": float(params[0]), "tau": float(params[1]),
                                         "t_start": float(params[2])}, frame_duration,
                              float(np.sqrt(np.mean(resid ** 2))), (float(t.min()), float(t.max())))
+
+
+def _sprint_curve_start(t, d, frame_duration):
+    """(start, lower, upper) of the sprint curve's (v_max, tau, t_start) on samples (t, d): from the
+    top speed seen and a typical sprinter's tau (field notes: 1.0-1.4 s), the start just inside."""
+    top = float(np.percentile(d, 95)) / frame_duration
+    span = float(t.max() - t.min())
+    lower = np.array([0.0, 0.05, float(t.min()) - max(span, 1.0)])
+    upper = np.array([max(4.0 * top, 1.0), 20.0, float(t.max())])
+    start = np.array([max(top, 0.1), 1.2, float(t.min()) - 0.05])
+    return np.clip(start, lower + 1e-9, upper - 1e-9), lower, upper
 
 
 def radius_per_frame(curve: DisplacementCurve, t_ref, r_scale: float = 1.0, r_min: float = 0.0) -> np.ndarray:
@@ -144,11 +149,7 @@ def fit_sprint_curve(t, d, frame_duration, start=None) -> DisplacementCurve:
     t, d = t[ok], d[ok]
     if t.size < 3:
         raise ValueError(f"the sprint curve has 3 parameters and needs at least 3 samples, got {t.size}")
-    top = float(np.percentile(d, 95)) / frame_duration
-    span = float(t.max() - t.min())
-    lower = np.array([0.0, 0.05, float(t.min()) - max(span, 1.0)])
-    upper = np.array([max(4.0 * top, 1.0), 20.0, float(t.max())])
-    cold = np.array([max(top, 0.1), 1.2, float(t.min()) - 0.05])
+    cold, lower, upper = _sprint_curve_start(t, d, frame_duration)
     last = [None, None]
 
     def terms(p):                      # the model and its Jacobian, computed once a point
@@ -162,8 +163,8 @@ def fit_sprint_curve(t, d, frame_duration, start=None) -> DisplacementCurve:
         return not (((x[:2] <= lower[:2]) | (x[:2] >= upper[:2])).any() or x[2] >= upper[2])
 
     try:
-        x = sprint_model.fit_bounded(lambda p: terms(p)[0] - d, np.clip(cold, lower + 1e-9, upper - 1e-9), lower,
-                                     upper, jac=lambda p: terms(p)[1], max_nfev=2000, warm=start, accept=interior).x
+        x = sprint_model.fit_bounded(lambda p: terms(p)[0] - d, cold, lower, upper, jac=lambda p: terms(p)[1],
+                                     max_nfev=2000, warm=start, accept=interior).x
     except ValueError:
         raise ValueError("the sprint curve did not fit the displacement samples") from None
     v, tau, ts = (float(a) for a in x)
