@@ -17,7 +17,6 @@ import time
 
 
 def offline():
-    from sprintblur.commands._common import ChainConfig  # noqa: F401
     from sprintblur.io.read import read
     from sprintblur.replay import run_lvx
     from sprintblur.mounting import recording_to_track
