@@ -9,6 +9,16 @@ sys.path.insert(0, str(Path(__file__).parent))
 
 REPO = Path(__file__).resolve().parents[2]
 MODELNET5 = Path(os.environ.get("SPRINTBLUR_MODELNET", REPO.parent / "shared" / "data" / "modelnet40_5class"))
+# The shared real data (motion capture, sprint traces): beside the checkout, or where this says.
+SHARED_DATA = Path(os.environ.get("SPRINTBLUR_SHARED_DATA", REPO.parent / "shared" / "data"))
+
+
+def shared_file(*parts) -> Path:
+    """A file of the shared data, or a skip naming where it was looked for."""
+    path = SHARED_DATA.joinpath(*parts)
+    if not path.is_file():
+        pytest.skip(f"the shared data file {path} is not there (set SPRINTBLUR_SHARED_DATA)")
+    return path
 
 
 # The expensive objects, made once for the whole run.
