@@ -87,6 +87,9 @@ class SimConfig:
     clothing: bool = True             # skinned body: singlet, shorts and their folds
     tele15: Tele15Pattern = field(default_factory=Tele15Pattern)
     returns: ReturnsParams = field(default_factory=ReturnsParams)
+    # A measured sprint (CSV of time and distance, or time and velocity) for the forward motion
+    # instead of the sprint model (``trace.ForwardTrace``); None: the sprint model.
+    trace: str | None = None
 
     def __post_init__(self):
         for name, allowed in (("scan_model", SCAN_MODELS), ("body_model", BODY_MODELS),
@@ -109,6 +112,8 @@ class SimConfig:
             raise ValueError("surface_samples must be an integer in 100..200000")
         if not (1.0 <= self.height <= 2.3):
             raise ValueError(f"height must be within 1.0..2.3 m, got {self.height}")
+        if self.trace is not None and not isinstance(self.trace, str):
+            raise ValueError(f"trace must be the path of a sprint-trace CSV, got {self.trace!r}")
 
     @property
     def duration(self) -> float:
@@ -123,6 +128,12 @@ class SimConfig:
         d["scene"] = self.scene.to_dict()
         if self.pose_time is None:
             del d["pose_time"]  # so a moving runner's key (and cache) is what it always was
+        if self.trace is None:
+            del d["trace"]      # likewise; a trace's key holds its content, not only its path
+        else:
+            from .trace import trace_digest
+
+            d["trace_digest"] = trace_digest(self.trace)
         d["tele15"] = {k: v for k, v in self.tele15.to_dict().items() if k != "rosette"}   # that is ``scan``
         # The original models' configurations keep the dictionary (and key) they always had.
         for name, legacy in LEGACY_MODELS.items():
@@ -139,6 +150,7 @@ class SimConfig:
     @classmethod
     def from_dict(cls, d: dict) -> "SimConfig":
         d = dict(d)
+        d.pop("trace_digest", None)
         scene = dict(d.pop("scene", {}))
         if "objects" in scene:
             scene["objects"] = tuple(tuple(o) for o in scene["objects"])

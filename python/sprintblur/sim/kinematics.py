@@ -116,9 +116,12 @@ def _keyframes(psi, keys, vals):
 class SprintKinematics:
     """Continuous-time sprint motion of a ``BodyModel``."""
 
-    def __init__(self, body: BodyModel, params: SprintParams | None = None):
+    def __init__(self, body: BodyModel, params: SprintParams | None = None, forward=None):
         self.body = body
         self.p = params if params is not None else SprintParams()
+        # Forward motion: the sprint model of ``params``, or a measured sprint (``trace.ForwardTrace``).
+        self.forward = forward
+        self.top_speed = self.p.v_max if forward is None else forward.top_speed
         k = body.height / 1.75
         self.leg_length = 0.855 * k  # hip joint to ankle
         self.scale = k
@@ -131,11 +134,15 @@ class SprintKinematics:
 
     # ---- scalar time laws -------------------------------------------------------
     def distance(self, t):
+        if self.forward is not None:
+            return self.forward.distance(t)
         p = self.p
         t = np.maximum(t, 0.0)
         return p.v_max * (t - p.tau * (1.0 - np.exp(-t / p.tau)))
 
     def velocity(self, t):
+        if self.forward is not None:
+            return self.forward.velocity(t)
         return self.p.v_max * (1.0 - np.exp(-np.maximum(t, 0.0) / self.p.tau))
 
     def step_frequency(self, t):
@@ -180,7 +187,7 @@ class SprintKinematics:
         n, duty, _, _ = self._phases(t)
         sigma = np.mod(n, 1.0)
         base = self.scale * (0.875 - 0.20 * np.exp(-np.maximum(t, 0.0) / p.crouch_tau))
-        osc = self.scale * p.bounce * (0.4 + 0.6 * self.velocity(t) / p.v_max)
+        osc = self.scale * p.bounce * (0.4 + 0.6 * self.velocity(t) / self.top_speed)
         return base - osc * np.cos(2.0 * np.pi * (sigma - duty))
 
     def foot_pitch(self, psi, duty):
@@ -226,7 +233,7 @@ class SprintKinematics:
     def _leg_angles(self, psi, t, n, duty):
         """Hip flexion (world, rad), knee flexion (rad), foot pitch (world, rad) of one leg."""
         p = self.p
-        speed = self.velocity(t) / p.v_max
+        speed = self.velocity(t) / self.top_speed
         lean = np.radians(self.lean(t))
         c = duty
         pitch = self.foot_pitch(psi, c)
@@ -305,7 +312,7 @@ class SprintKinematics:
         n, duty, psi_l, psi_r = self._phases(t)
         hip_l, knee_l, foot_l = self._leg_angles(psi_l, t, n, duty)
         hip_r, knee_r, foot_r = self._leg_angles(psi_r, t, n, duty)
-        speed = self.velocity(t) / p.v_max
+        speed = self.velocity(t) / self.top_speed
         lean = np.radians(self.lean(t))
         # Normalised leg swing (-1 back, +1 forward) drives arms and trunk rotation.
         span = np.radians(70.0)
@@ -435,9 +442,9 @@ class SkinnedKinematics:
     band's weight of the way to the child's (R_p exp(w log(R_p^T R_c))). Everything else
     (speed, contacts, reference track) is the segments' motion's."""
 
-    def __init__(self, body, params: SprintParams | None = None):
+    def __init__(self, body, params: SprintParams | None = None, forward=None, segments=None):
         self.body = body
-        self.segments = SprintKinematics(body, params)
+        self.segments = segments if segments is not None else SprintKinematics(body, params, forward)
         self.p = self.segments.p
         n = body.n_anatomical
         self._parent = body.piece_parent[n:].astype(np.int64)

@@ -20,6 +20,7 @@ from ..io.read import read
 from .body import SEGMENTS
 from .cache import recording_dir
 from .config import FRAME_DURATION_S, SIM_VERSION, SimConfig
+from .joints import JOINT_NAMES, joint_positions
 from .metrics import FrameTruth, frame_metrics
 from .scan_pattern import POINT_PERIOD_NS, POINTS_PER_PACKAGE
 from .simulator import LABELS, RUNNER, simulate_arrays, sprint_truth
@@ -75,12 +76,33 @@ class Recording:
     reference_velocity: np.ndarray | None = None
     contacts: np.ndarray | None = None
     onset: float = 0.0             # recording time of the first movement (s)
+    # The 15 joint centres (``joints.JOINT_NAMES``) at each frame's reference time (F, 15, 3).
+    joints: np.ndarray | None = None
 
     LABELS = LABELS
+    joint_names = JOINT_NAMES
 
     def __post_init__(self):
         if self.contacts is None:   # an older sidecar: the truth follows from the configuration
             self._set_sprint_truth(sprint_truth(self.config))
+        if self.joints is None:
+            self.joints = self.joints_at(self.t_ref)
+
+    def joints_at(self, t) -> np.ndarray:
+        """The 15 joint centres (track axes) at recording time ``t`` (s): (15, 3), or (M, 15, 3)
+        for M times; a ValueError for a time outside the run."""
+        tt = np.asarray(t, dtype=np.float64)
+        flat = np.atleast_1d(tt)
+        if not np.isfinite(flat).all() or flat.min() < 0.0 or flat.max() > self.config.duration:
+            raise ValueError(f"joint times must be within the run, 0 to {self.config.duration:g} s")
+        world = getattr(self, "_world", None)
+        if world is None:
+            from .simulator import World
+
+            world = self._world = World(self.config, scene=False)
+        rot, pos = world.kin.pose(world.sprint_time(flat))
+        out = joint_positions(world.body, rot, pos)
+        return out[0] if tt.ndim == 0 else out
 
     def _set_sprint_truth(self, truth: dict) -> None:
         self.reference_t = np.asarray(truth["reference_t"], dtype=np.float64)
@@ -255,7 +277,7 @@ class Recording:
             "pelvis": self.pelvis, "head_top": self.head_top, "velocity": self.velocity,
             "reference_t": self.reference_t, "reference_position": self.reference_position,
             "reference_velocity": self.reference_velocity, "contacts": self.contacts,
-            "onset": np.float64(self.onset),
+            "onset": np.float64(self.onset), "joints": self.joints,
             "metadata_json": np.array(json.dumps(self._metadata())),
         }
         with atomic_open(side, "wb", overwrite=overwrite) as f:
@@ -304,7 +326,7 @@ class Recording:
                    lvx_path=str(lvx), metadata=md, reference_t=sprint["reference_t"],
                    reference_position=sprint["reference_position"],
                    reference_velocity=sprint["reference_velocity"], contacts=sprint["contacts"],
-                   onset=float(sprint["onset"]))
+                   onset=float(sprint["onset"]), joints=a.get("joints"))
 
 
 def _from_arrays(cfg: SimConfig, out: dict, seconds: float) -> Recording:
@@ -319,7 +341,7 @@ def _from_arrays(cfg: SimConfig, out: dict, seconds: float) -> Recording:
                      pelvis=out["pelvis"], head_top=out["head_top"], velocity=out["velocity"],
                      generation_seconds=seconds, reference_t=out["reference_t"],
                      reference_position=out["reference_position"], reference_velocity=out["reference_velocity"],
-                     contacts=out["contacts"], onset=float(out["onset"]))
+                     contacts=out["contacts"], onset=float(out["onset"]), joints=out["joints"])
     rec.metadata = rec._metadata()
     return rec
 

@@ -7,6 +7,7 @@ import numpy as np
 
 from .body import SEGMENT_INDEX, SEGMENTS, build_body, build_skinned_body
 from .config import FRAME_DURATION_S, SimConfig
+from .joints import joint_positions
 from .kinematics import SkinnedKinematics, SprintKinematics
 from .raycast import BodyCaster, StaticCaster
 from .scan_pattern import PACKAGE_PERIOD_NS, POINT_PERIOD_NS, POINTS_PER_PACKAGE, angles_to_directions
@@ -38,20 +39,28 @@ def _skinned_body(height, build, clothing):
 
 def body_and_kinematics(config: SimConfig):
     """The body of the configuration's body model and what poses it: the rigid model's 15
-    segments, or the skinned model's pieces (segments, then joint bands)."""
+    segments, or the skinned model's pieces (segments, then joint bands); the forward motion
+    of the sprint model or of a measured sprint (``config.trace``)."""
+    forward = None
+    if config.trace is not None:
+        from .trace import ForwardTrace
+
+        forward = ForwardTrace.from_csv(config.trace)
     if config.body_model == "skinned":
         body = _skinned_body(float(config.height), float(config.build), bool(config.clothing))
-        return body, SkinnedKinematics(body, config.sprint)
+        return body, SkinnedKinematics(body, config.sprint, forward)
     body = build_body(config.height)
-    return body, SprintKinematics(body, config.sprint)
+    return body, SprintKinematics(body, config.sprint, forward)
 
 
 class World:
     """Body, kinematics, casters and sensor of one configuration."""
 
-    def __init__(self, config: SimConfig):
+    def __init__(self, config: SimConfig, scene: bool = True):
         self.config = config
         self.body, self.kin = body_and_kinematics(config)
+        if not scene:                  # the body and its motion only (the truth's joints)
+            return
         self.scene = StaticScene.build(config.scene)
         self.static = StaticCaster(self.scene)
         self.bodycast = BodyCaster(self.body, self.kin)
@@ -254,6 +263,7 @@ def simulate_arrays(config: SimConfig):
         "n_packages": n_packages, "t_ref": t_ref, "surfaces": surfaces, "surface_visible": visible,
         "surface_segment": (seg_s if w.piece_segment is None else w.piece_segment[seg_s]).astype(np.int8), "pelvis": pos_ref[:, 0], "head_top": head_top,
         "velocity": np.zeros(cfg.n_frames) if cfg.frozen else w.kin.velocity(w.sprint_time(t_ref)),
+        "joints": joint_positions(w.body, rot_ref, pos_ref),
         **sprint_truth(cfg, w.kin),
     }
 
