@@ -41,6 +41,12 @@ def register(sub) -> None:
     p.add_argument("--curve-radius", type=float, default=None, help="path radius (m; 0 straight, >0 left)")
     p.add_argument("--sensor-distance", type=float, default=None, help="sensor distance behind the start line (m, default 10)")
     p.add_argument("--sensor-height", type=float, default=None, help="sensor height (m, default 0.8)")
+    p.add_argument("--motion", type=Path, default=None, metavar="FILE.bvh",
+                   help="motion capture for the body's segments (BVH), retargeted to its proportions")
+    p.add_argument("--motion-cadence", choices=("sprint", "file"), default=None,
+                   help="play the motion's stride at the sprint's step frequency (default) or at its own")
+    p.add_argument("--trace", type=Path, default=None, metavar="FILE.csv",
+                   help="a measured sprint (time and distance, or time and velocity) for the forward motion")
     p.add_argument("--no-background", action="store_true", help="leave out the lane-side objects and stands")
     p.add_argument("--original-models", action="store_true",
                    help="the original scan (even rosette), rigid body and basic returns instead of the models "
@@ -70,6 +76,16 @@ def _overrides(args) -> dict:
         if not args.sensor_distance > 0 or not math.isfinite(args.sensor_distance):
             raise ValueError("--sensor-distance must be positive")
         kw["sensor__x"] = -float(args.sensor_distance)
+    for name in ("motion", "trace"):
+        path = getattr(args, name)
+        if path is not None:
+            if not path.is_file():
+                raise ValueError(f"--{name}: {path} is not a file")
+            kw[name] = str(path.resolve())
+    if args.motion_cadence is not None:
+        if args.motion is None:
+            raise ValueError("--motion-cadence needs --motion")
+        kw["motion_cadence"] = args.motion_cadence
     if args.no_background:
         kw["scene__background"] = False
     if args.original_models:

@@ -90,6 +90,11 @@ class SimConfig:
     # A measured sprint (CSV of time and distance, or time and velocity) for the forward motion
     # instead of the sprint model (``trace.ForwardTrace``); None: the sprint model.
     trace: str | None = None
+    # Motion capture (a BVH file) for the segments' rotations instead of the sprint gait
+    # (``mocap.MocapKinematics``), its stride played at the sprint's step frequency ("sprint")
+    # or at its own ("file"); None: the sprint gait.
+    motion: str | None = None
+    motion_cadence: str = "sprint"
 
     def __post_init__(self):
         for name, allowed in (("scan_model", SCAN_MODELS), ("body_model", BODY_MODELS),
@@ -114,6 +119,10 @@ class SimConfig:
             raise ValueError(f"height must be within 1.0..2.3 m, got {self.height}")
         if self.trace is not None and not isinstance(self.trace, str):
             raise ValueError(f"trace must be the path of a sprint-trace CSV, got {self.trace!r}")
+        if self.motion is not None and not isinstance(self.motion, str):
+            raise ValueError(f"motion must be the path of a BVH file, got {self.motion!r}")
+        if self.motion_cadence not in ("sprint", "file"):
+            raise ValueError(f"motion_cadence must be 'sprint' or 'file', got {self.motion_cadence!r}")
 
     @property
     def duration(self) -> float:
@@ -128,12 +137,15 @@ class SimConfig:
         d["scene"] = self.scene.to_dict()
         if self.pose_time is None:
             del d["pose_time"]  # so a moving runner's key (and cache) is what it always was
-        if self.trace is None:
-            del d["trace"]      # likewise; a trace's key holds its content, not only its path
-        else:
-            from .trace import trace_digest
+        from .trace import trace_digest
 
-            d["trace_digest"] = trace_digest(self.trace)
+        for name in ("trace", "motion"):  # likewise; a file's key holds its content, not only its path
+            if d[name] is None:
+                del d[name]
+            else:
+                d[f"{name}_digest"] = trace_digest(d[name])
+        if self.motion is None:
+            del d["motion_cadence"]
         d["tele15"] = {k: v for k, v in self.tele15.to_dict().items() if k != "rosette"}   # that is ``scan``
         # The original models' configurations keep the dictionary (and key) they always had.
         for name, legacy in LEGACY_MODELS.items():
@@ -151,6 +163,7 @@ class SimConfig:
     def from_dict(cls, d: dict) -> "SimConfig":
         d = dict(d)
         d.pop("trace_digest", None)
+        d.pop("motion_digest", None)
         scene = dict(d.pop("scene", {}))
         if "objects" in scene:
             scene["objects"] = tuple(tuple(o) for o in scene["objects"])

@@ -48,9 +48,17 @@ def body_and_kinematics(config: SimConfig):
         forward = ForwardTrace.from_csv(config.trace)
     if config.body_model == "skinned":
         body = _skinned_body(float(config.height), float(config.build), bool(config.clothing))
-        return body, SkinnedKinematics(body, config.sprint, forward)
-    body = build_body(config.height)
-    return body, SprintKinematics(body, config.sprint, forward)
+    else:
+        body = build_body(config.height)
+    if config.motion is not None:
+        from .mocap import MocapKinematics
+
+        segments = MocapKinematics(body, config.sprint, config.motion, forward, config.motion_cadence)
+    else:
+        segments = SprintKinematics(body, config.sprint, forward)
+    if config.body_model == "skinned":
+        return body, SkinnedKinematics(body, config.sprint, segments=segments)
+    return body, segments
 
 
 class World:

@@ -61,7 +61,7 @@ class ForwardTrace:
 
 
 def trace_digest(path) -> str:
-    """The trace file's content hash (the simulation's cache key holds it, not the path)."""
+    """A file's content hash (the simulation's cache key holds it, not the path)."""
     with open(path, "rb") as f:
         return hashlib.sha256(f.read()).hexdigest()[:16]
 
