@@ -35,9 +35,11 @@ class ExtractionConfig:
     min_height: float = 0.5          # m, vertical extent a person-sized group must have
     max_width: float = 1.6           # m, lateral extent a person-sized group may have
     min_points: int = 20             # fewer points in a frame: the runner is not seen there
+    start_lane_half_width: float = 0.61   # m: a track (re)starts on the person in the sensor's lane
 
     def __post_init__(self):
-        for name in ("voxel_size", "window", "cluster_tolerance", "gate", "min_height", "max_width"):
+        for name in ("voxel_size", "window", "cluster_tolerance", "gate", "min_height", "max_width",
+                     "start_lane_half_width"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
@@ -279,11 +281,15 @@ def follow_runner(pts, labels, history, t_now, cfg) -> np.ndarray:
             sel = group_near(centre)
             if person_sized(sel):
                 return np.concatenate([members[c] for c in sel])
-    # (Re)start: the largest cluster that, with its neighbours, is person-sized.
-    for c in range(n_clusters):
-        sel = group_near(cents[c])
-        if person_sized(sel):
-            return np.concatenate([members[c] for c in sel])
+    # (Re)start: the largest cluster that, with its neighbours, is person-sized, in the sensor's
+    # lane (its centre line y = 0 in track axes) if one is; another lane's person only if not.
+    for in_lane in (True, False):
+        for c in range(n_clusters):
+            if in_lane and abs(cents[c, 1]) > cfg.start_lane_half_width:
+                continue
+            sel = group_near(cents[c])
+            if person_sized(sel):
+                return np.concatenate([members[c] for c in sel])
     return np.zeros(0, np.int64)
 
 

@@ -47,6 +47,8 @@ def register(sub) -> None:
                    help="play the motion's stride at the sprint's step frequency (default) or at its own")
     p.add_argument("--trace", type=Path, default=None, metavar="FILE.csv",
                    help="a measured sprint (time and distance, or time and velocity) for the forward motion")
+    p.add_argument("--scene", default=None, metavar="PEOPLE",
+                   help="other people on the track: 'crowded' (all), or sprinter, coach, walker joined by '+'")
     p.add_argument("--no-background", action="store_true", help="leave out the lane-side objects and stands")
     p.add_argument("--original-models", action="store_true",
                    help="the original scan (even rosette), rigid body and basic returns instead of the models "
@@ -86,6 +88,10 @@ def _overrides(args) -> dict:
         if args.motion is None:
             raise ValueError("--motion-cadence needs --motion")
         kw["motion_cadence"] = args.motion_cadence
+    if args.scene is not None:
+        from ..sim.crowd import parse_people
+
+        kw["scene__people"] = parse_people(args.scene)
     if args.no_background:
         kw["scene__background"] = False
     if args.original_models:

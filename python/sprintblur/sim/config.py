@@ -97,6 +97,8 @@ class SimConfig:
     motion_cadence: str = "sprint"
 
     def __post_init__(self):
+        if isinstance(self.scene, str):      # "crowded", or people joined by "+"
+            object.__setattr__(self, "scene", SceneParams(people=self.scene))
         for name, allowed in (("scan_model", SCAN_MODELS), ("body_model", BODY_MODELS),
                               ("returns_model", RETURNS_MODELS)):
             if getattr(self, name) not in allowed:
@@ -169,6 +171,8 @@ class SimConfig:
             scene["objects"] = tuple(tuple(o) for o in scene["objects"])
         if "poles" in scene:
             scene["poles"] = tuple(tuple(p) for p in scene["poles"])
+        if "people" in scene:
+            scene["people"] = tuple(scene["people"])
         for name, legacy in LEGACY_MODELS.items():
             d.setdefault(name, legacy)   # written before the model fields existed
         extra = {}

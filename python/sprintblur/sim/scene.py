@@ -37,14 +37,23 @@ class SceneParams:
         (11.0, -2.3, 0.15, 0.5, 0.55),              # cone
         (48.0, 2.6, 0.05, 2.0, 0.45),               # flag post
     )
+    # Other people on the track (``crowd.PEOPLE``: "sprinter", "coach", "walker").
+    people: tuple = ()
 
     def to_dict(self):
         d = asdict(self)
         d["objects"] = [list(o) for o in self.objects]
         d["poles"] = [list(p) for p in self.poles]
+        if not self.people:
+            del d["people"]      # a scene without them keeps the key it always had
+        else:
+            d["people"] = list(self.people)
         return d
 
     def __post_init__(self):
+        from .crowd import parse_people
+
+        object.__setattr__(self, "people", parse_people(self.people))
         for name in ("track_reflectivity", "line_reflectivity", "grass_reflectivity"):
             v = getattr(self, name)
             if not (0.0 < v <= 1.0):

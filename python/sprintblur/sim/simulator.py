@@ -17,8 +17,10 @@ from .sensor import reflectivity_byte
 # Labels of the returns. The original returns model ("basic") uses the first four (its mixed
 # returns are "stray" with the ``mixed`` flag); the "extraction" model labels mixed returns
 # "mixed" and multipath / blooming returns "ghost". Only "runner" points carry truth.
-LABELS = ("runner", "ground", "background", "stray", "mixed", "ghost")
+LABELS = ("runner", "ground", "background", "stray", "mixed", "ghost", "other_sprinter", "coach", "walker")
 RUNNER, GROUND, BACKGROUND, STRAY, MIXED, GHOST = range(6)
+# The other people on the track (``crowd``), each its own label after these.
+OTHER_PEOPLE = ("other_sprinter", "coach", "walker")
 
 # Surface reflectivity of each body segment at 905 nm (skin, clothing, shoes).
 _SEGMENT_REFLECTIVITY = {
@@ -77,6 +79,15 @@ class World:
         # Anatomical segment of each piece the caster reports (the identity for the rigid body).
         self.piece_segment = getattr(self.body, "piece_segment", None)
         self.seg_refl = seg_refl if self.piece_segment is None else seg_refl[self.piece_segment]
+        # Other people: (label, caster, reflectivity of each piece).
+        self.others = []
+        for name in config.scene.people:
+            from .crowd import PERSONS, person_kinematics
+
+            person = PERSONS[name]
+            body = _skinned_body(person.height, person.build, True)
+            kin = SkinnedKinematics(body, segments=person_kinematics(name, body))
+            self.others.append((LABELS.index(person.label), BodyCaster(body, kin), seg_refl[body.piece_segment]))
 
     def sprint_time(self, t_rec):
         """Sprint time (kinematics clock) of a recording time; with ``pose_time`` set, that
@@ -96,9 +107,11 @@ class World:
         orig = [origins] * len(dir_sets) + [q for q, _ in body_only]
         body = self.bodycast.cast(origins, sets, t_sprint, origins=orig if body_only else None)
         n = len(dir_sets)
-        return [self._combine(origins, d, b) for d, b in zip(dir_sets, body[:n])] + list(body[n:])
+        people = [(label, caster.cast(origins, list(dir_sets), t_sprint), refl) for label, caster, refl in self.others]
+        return ([self._combine(origins, d, b, [(lab, hits[i], refl) for lab, hits, refl in people])
+                 for i, (d, b) in enumerate(zip(dir_sets, body[:n]))] + list(body[n:]))
 
-    def _combine(self, origins, dirs, body_hit):
+    def _combine(self, origins, dirs, body_hit, people=()):
         r_s, kind, refl_s, cos_s = self.static.cast(origins, dirs)
         r_b, seg, local, cos_b = body_hit
         body_first = r_b < r_s
@@ -109,6 +122,15 @@ class World:
         cosi = np.where(body_first, cos_b, cos_s)
         seg = np.where(body_first, seg, -1)
         local = np.where(body_first[:, None], local, np.nan)
+        for lab, (r_p, seg_p, _, cos_p), refl_p in people:    # another person in front
+            front = r_p < rng
+            if front.any():
+                rng = np.where(front, r_p, rng)
+                label = np.where(front, lab, label)
+                refl = np.where(front, refl_p[np.clip(seg_p, 0, None)], refl)
+                cosi = np.where(front, cos_p, cosi)
+                seg = np.where(front, -1, seg)
+                local = np.where(front[:, None], np.nan, local)
         return {"range": rng, "label": label, "refl": refl, "cos": cosi, "seg": seg, "local": local}
 
 
