@@ -305,15 +305,19 @@ class MocapKinematics(SprintKinematics):
         since = np.mod(phase - td, 1.0)
         stance = since <= length
         release = ~stance & (since - length < RELEASE)
-        # Where the ball of the foot touches down, ahead of the pelvis (the same at every stride).
+        # Where the ball of the foot touches down, ahead of the pelvis and above the track (the
+        # same at every stride).
         r_td, p_td = self._pose_at_phase(np.array([td]))
-        ahead = self._ball(r_td, p_td, ft)[0, 0]
+        ahead, down = self._ball(r_td, p_td, ft)[0, [0, 2]]
 
         def bent(idx, r, p, at):
-            """Thigh and shank rotations of pose (r, p) at times ``at`` with the ball planted."""
-            target = p[:, ft].copy()
-            target[:, 0] = (ahead + self.distance(t_td[idx]) - self.distance(at)
-                            + (p[:, ft, 0] - self._ball(r, p, ft)[:, 0]))
+            """Thigh and shank rotations of pose (r, p) at times ``at`` with the ball planted: the
+            ankle where the foot, turned as the clip turns it, puts it about the planted ball."""
+            ball = self._ball(r, p, ft)
+            target = p[:, ft] - ball
+            target[:, 0] += ahead + self.distance(t_td[idx]) - self.distance(at)
+            target[:, 1] += ball[:, 1]
+            target[:, 2] += down
             return self._leg_ik(r, p, th, sh, ft, target)
 
         idx = np.flatnonzero(stance)
@@ -356,7 +360,7 @@ class MocapKinematics(SprintKinematics):
         return [_turns(knee - hip, k_new - hip) @ rot[:, th], _turns(pos[:, ft] - knee, a_new - k_new) @ rot[:, sh]]
 
     def hip_height(self, t):
-        _, pos = self._pose_at_phase(self._phase(t))
+        _, pos = self.pose(t)
         return pos[:, 0, 2]
 
     def segment_velocity_bound(self, t):
