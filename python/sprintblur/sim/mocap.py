@@ -23,8 +23,7 @@ rotation to the next's, about the axis of the rotation between them.
 Foot contacts. Each foot's stance is the part of the loop where its lowest sole point is within
 ``CONTACT_M`` of its own lowest (touches less than ``MERGE_S`` apart joined). The sprint moves the
 body on faster than the clip's stride sweeps the foot back, so over the stance the leg is bent by
-two-link inverse kinematics (the body's segment lengths, the knee in the plane the clip bends it
-in) to keep the ankle where it landed, and the bend is let go over the first ``RELEASE`` of the
+two-link inverse kinematics (the body's segment lengths, the knee bending forward) to keep the ankle where it landed, and the bend is let go over the first ``RELEASE`` of the
 swing. The contacts of the sprint truth are these stances, stride by stride.
 """
 from __future__ import annotations
@@ -342,17 +341,27 @@ class MocapKinematics(SprintKinematics):
 
     def _leg_ik(self, rot, pos, th, sh, ft, target):
         """Thigh and shank rotations putting the ankle at ``target`` (relative to the pelvis, heading
-        frame) with the body's segment lengths, the knee bending in the plane the clip bends it in."""
+        frame) with the body's segment lengths, the knee bending forward."""
+        # (in the plane the clip bends it in)
         body = self.body
         l1, l2 = float(np.linalg.norm(body.offset[sh])), float(np.linalg.norm(body.offset[ft]))
         hip, knee = pos[:, th], pos[:, sh]
         v = target - hip
         d = np.linalg.norm(v, axis=1)
         u = v / np.maximum(d, 1e-9)[:, None]
-        d = np.clip(d, 0.35 * (l1 + l2), 0.9995 * (l1 + l2))
-        # The knee bends the way the clip bends it, or forward where the clip's leg is straight.
-        side = knee - hip + 0.02 * np.array([1.0, 0.0, 0.0])
+        # Out of reach: the leg straightens smoothly towards full length (a hard stop at full
+        # length would whip the knee back as the leg locks).
+        reach, soft = 0.9995 * (l1 + l2), 0.95 * (l1 + l2)
+        d = np.where(d > soft, soft + (reach - soft) * np.tanh((d - soft) / (reach - soft)), d)
+        d = np.maximum(d, 0.35 * (l1 + l2))
+        # The knee bends in the plane the clip bends it in, but always at least 2 cm forward: a
+        # clip's near-straight (or, by noise, hyperextended) stance leg has no plane to give.
+        side = knee - hip
         side -= np.einsum("mi,mi->m", side, u)[:, None] * u
+        fwd = np.broadcast_to(np.array([1.0, 0.0, 0.0]), u.shape) - u[:, :1] * u
+        fwd /= np.maximum(np.linalg.norm(fwd, axis=1), 1e-9)[:, None]
+        a = np.einsum("mi,mi->m", side, fwd)
+        side += (np.maximum(a, 0.02) - a)[:, None] * fwd
         n = side / np.maximum(np.linalg.norm(side, axis=1), 1e-9)[:, None]
         a = np.arccos(np.clip((l1 ** 2 + d ** 2 - l2 ** 2) / (2 * l1 * d), -1.0, 1.0))
         k_new = hip + l1 * (np.cos(a)[:, None] * u + np.sin(a)[:, None] * n)
