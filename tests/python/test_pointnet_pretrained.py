@@ -1,13 +1,12 @@
 """The shared 40-class PointNet read into the project's own network: its names mapped explicitly,
 every shape checked, anything else refused; its published accuracy reproduced on the test split."""
-import numpy as np
 import pytest
 
 torch = pytest.importorskip("torch", reason="the recognition tests need PyTorch (the recognition extra)")
 
 from conftest import SHARED_DATA, shared_file  # noqa: E402
-from sprintblur.recognition.pointnet import (PRETRAINED_NAMES, PRETRAINED_SHA256, PRETRAINED_UP_COLUMNS,  # noqa: E402
-                                             PointNet, file_sha256, load_pretrained)
+from sprintblur.recognition.pointnet import (PRETRAINED_NAMES, PRETRAINED_SHA256, PointNet,  # noqa: E402
+                                             file_sha256, load_pretrained)
 
 WEIGHTS = ("pretrained", "pointnet40", "pointnet40_state_dict.pt")
 
@@ -70,14 +69,34 @@ def test_the_published_accuracy_on_the_test_split():
     test = data.load_split(root, "test", classes=None, num_points=1024)
     assert len(test.labels) == 2468 and test.classes[24] == "person"
     model = load_pretrained(shared_file(*WEIGHTS))
-    pts = torch.from_numpy(np.ascontiguousarray(test.points[:, :, list(PRETRAINED_UP_COLUMNS)]))
+    pts = torch.from_numpy(test.points)                                   # z up, as the project's clouds
     with torch.no_grad():
         pred = torch.cat([model(pts[i:i + 128]).argmax(1) for i in range(0, len(pts), 128)]).numpy()
     assert abs((pred == test.labels).mean() - 0.861) < 0.005               # 86.1 % published
     person = test.labels == 24
     assert (pred[person] == 24).sum() == 17 and (pred[~person] == 24).sum() == 2
-    # The up axis matters: z up as y gives next to nothing.
+    # The up axis matters: the columns fed as they are (z taken for y) give next to nothing.
+    model.input_columns = (0, 1, 2)
     with torch.no_grad():
-        wrong = torch.cat([model(torch.from_numpy(test.points[i:i + 128])).argmax(1)
-                           for i in range(0, len(pts), 128)]).numpy()
+        wrong = torch.cat([model(pts[i:i + 128]).argmax(1) for i in range(0, len(pts), 128)]).numpy()
     assert (wrong == test.labels).mean() < 0.3
+
+
+@pytest.mark.slow
+def test_fine_tuning_from_the_shared_network_runs_and_resumes(tmp_path):
+    from sprintblur.recognition.train import TrainConfig, train
+
+    weights = str(shared_file(*WEIGHTS))
+    root = SHARED_DATA / "modelnet40"
+    if not root.is_dir():
+        pytest.skip(f"the forty-class ModelNet is not at {root}")
+    cfg = dict(data=str(root), out=str(tmp_path / "run"), arch="pointnet", init_from=weights, views="single",
+               num_points=256, source_points=512, batch_size=16, lr=1e-4, per_class=3, max_steps_per_epoch=2,
+               val_fraction=0.34, threads=1)
+    first = train(TrainConfig(epochs=1, **cfg), log=lambda s: None)
+    # Started from the trained network: full surfaces of held-out shapes are mostly right at once.
+    assert first["history"][0]["val_full_acc"] > 0.6
+    again = train(TrainConfig(epochs=2, **cfg), log=lambda s: None)
+    assert again["epochs_done"] == 2 and again["history"][0] == first["history"][0]
+    with pytest.raises(ValueError, match="needs arch='pointnet'"):
+        TrainConfig(init_from=weights).validate()

@@ -56,6 +56,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="learning-rate schedule (default: %(default)s)")
     p.add_argument("--max-steps-per-epoch", type=int, default=0,
                    help="steps per epoch, 0 = one pass over the training shapes (default: %(default)s)")
+    p.add_argument("--arch", choices=("pointnet2_ssg", "pointnet"), default="pointnet2_ssg",
+                   help="the network: PointNet++ SSG (default) or PointNet")
+    p.add_argument("--init-from", default=None, metavar="STATE_DICT",
+                   help="with --arch pointnet: start from the shared 40-class PointNet "
+                        "(../shared/data/pretrained/pointnet40/pointnet40_state_dict.pt)")
+    p.add_argument("--source-points", type=int, default=1024,
+                   help="points read per shape, single views drawn from them (default: %(default)s)")
     p.add_argument("--balance", type=float, default=0.0,
                    help="class sampling weight count**-BALANCE, 0..1 (default: %(default)s: every shape once)")
 
@@ -95,7 +102,10 @@ def run(args) -> int:
                       data=args.data, out=args.out, epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
                       weight_decay=args.weight_decay, lr_step=args.lr_step, lr_gamma=args.lr_gamma,
                       num_points=args.num_points, seed=args.seed, threads=args.threads,
-                      stop_after_minutes=args.stop_after_minutes, precision=args.precision)
+                      stop_after_minutes=args.stop_after_minutes, precision=args.precision, arch=args.arch,
+                      init_from=args.init_from, source_points=args.source_points)
+    if args.export_to and args.arch != "pointnet2_ssg":
+        raise ValueError("--export-to writes PointNet++ instrument weights; a PointNet run is not exported yet")
     result = train(cfg, log=lambda s: print(s, flush=True))
     best = result["best"]
     print(f"done: {result['epochs_done']} epochs, best selection accuracy {best['overall']:.4f} at epoch {best['epoch']}")

@@ -8,9 +8,9 @@ batch normalisation, ReLU, dropout) -> the class logits. The file's tensors are 
 module's by an explicit table (``PRETRAINED_NAMES``); every name and shape is checked before any
 is used, and anything else is refused with a ValueError naming the file.
 
-Input: (B, N, 3) points centred and scaled into the unit sphere. The shared network was trained
-with y up; ``PRETRAINED_UP_COLUMNS`` is the column order that turns the project's z-up clouds into
-its convention (x, z, y).
+Input: (B, N, 3) z-up points centred and scaled into the unit sphere. The shared network was
+trained with y up; the loaded network feeds the columns in its order (x, z, y,
+``PRETRAINED_UP_COLUMNS``), so it takes the project's z-up clouds as they are.
 """
 from __future__ import annotations
 
@@ -26,8 +26,14 @@ PRETRAINED_UP_COLUMNS = (0, 2, 1)
 
 
 class PointNet(nn.Module):
-    def __init__(self, n_classes: int = 40, dropout: float = 0.7):
+    """``input_columns``: the order the (x, y, z) columns of a z-up cloud are fed in (the shared
+    network's y-up convention is ``PRETRAINED_UP_COLUMNS``)."""
+
+    def __init__(self, n_classes: int = 40, dropout: float = 0.7, input_columns=(0, 1, 2)):
         super().__init__()
+        if sorted(input_columns) != [0, 1, 2]:
+            raise ValueError(f"input_columns must order the columns 0, 1, 2, got {input_columns}")
+        self.input_columns = tuple(int(c) for c in input_columns)
         layers, width = [], 3
         for w in MLP_WIDTHS:
             layers.append(nn.ModuleDict({"conv": nn.Conv1d(width, w, 1), "norm": nn.BatchNorm1d(w)}))
@@ -43,13 +49,15 @@ class PointNet(nn.Module):
         self.n_classes = n_classes
 
     def features(self, points: torch.Tensor) -> torch.Tensor:
-        """(B, 1024) global features of (B, N, 3) points."""
-        x = points.transpose(1, 2)
+        """(B, 1024) global features of (B, N, 3) z-up points."""
+        x = points[:, :, list(self.input_columns)].transpose(1, 2)
         for layer in self.point_mlp:
             x = torch.relu(layer["norm"](layer["conv"](x)))
         return x.max(dim=2).values
 
-    def forward(self, points: torch.Tensor) -> torch.Tensor:
+    def forward(self, points: torch.Tensor, start=None) -> torch.Tensor:
+        """Class logits of (B, N, 3) z-up points (``start``, the PointNet++ sampling start, is not
+        used: PointNet sees every point)."""
         x = self.features(points)
         for layer in self.head:
             x = self.dropout(torch.relu(layer["norm"](layer["fc"](x))))
@@ -90,7 +98,7 @@ def load_pretrained(path) -> PointNet:
     extra = sorted(set(state) - set(PRETRAINED_NAMES))
     if missing or extra:
         raise ValueError(f"{path}: not the 40-class PointNet (missing {missing[:3]}, unexpected {extra[:3]})")
-    model = PointNet(n_classes=int(state["linear3.weight"].shape[0]))
+    model = PointNet(n_classes=int(state["linear3.weight"].shape[0]), input_columns=PRETRAINED_UP_COLUMNS)
     ours = model.state_dict()
     mapped = {}
     for name, target in PRETRAINED_NAMES.items():

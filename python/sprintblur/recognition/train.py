@@ -57,6 +57,8 @@ class TrainConfig:
     schedule: str = "step"            # "step": x lr_gamma every lr_step epochs; "cosine": to lr/100 over `epochs`
     balance: float = 0.0              # class sampling weight count**-balance (0: every shape once per epoch)
     per_class: int = 0                # > 0: only the first shapes of each class (short runs, tests)
+    arch: str = "pointnet2_ssg"       # "pointnet2_ssg" (model.PointNet2SSG) or "pointnet" (pointnet.PointNet)
+    init_from: str | None = None      # "pointnet": start from the shared 40-class network (its state dict)
 
     def validate(self):
         for name in ("epochs", "batch_size", "lr_step", "num_points"):
@@ -80,6 +82,12 @@ class TrainConfig:
             raise ValueError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
         if not 0 <= self.balance <= 1:
             raise ValueError(f"balance must be in [0, 1], got {self.balance}")
+        if self.arch not in ("pointnet2_ssg", "pointnet"):
+            raise ValueError(f"arch must be 'pointnet2_ssg' or 'pointnet', got {self.arch!r}")
+        if self.init_from is not None and self.arch != "pointnet":
+            raise ValueError("init_from is the shared PointNet: it needs arch='pointnet'")
+        if self.arch == "pointnet":
+            return
         c = tuple(self.centers)
         if len(c) != 2 or not 1 <= c[1] <= c[0]:
             raise ValueError(f"centers must be two counts c1 >= c2 >= 1, got {self.centers}")
@@ -89,6 +97,22 @@ class TrainConfig:
             raise ValueError(f"per_class must be >= 0, got {self.per_class}")
         if self.source_points < 4:
             raise ValueError(f"source_points must be >= 4, got {self.source_points}")
+
+
+def build_model(config: TrainConfig, classes) -> torch.nn.Module:
+    """The network a configuration trains: PointNet++ SSG, or PointNet, from the shared 40-class
+    weights where ``init_from`` names them (their classes must be the data's forty)."""
+    if config.arch == "pointnet2_ssg":
+        return PointNet2SSG(num_classes=len(classes), centers=tuple(config.centers))
+    from .pointnet import PointNet, load_pretrained
+
+    if config.init_from is None:
+        return PointNet(n_classes=len(classes))
+    model = load_pretrained(config.init_from)
+    if tuple(classes) != tuple(sorted(classes)) or model.n_classes != len(classes):
+        raise ValueError(f"{config.init_from}: the shared network knows {model.n_classes} classes in name order; "
+                         f"the data has {len(classes)}")
+    return model.train()
 
 
 @torch.no_grad()
@@ -189,7 +213,7 @@ def train(config: TrainConfig, log=print) -> dict:
     out.mkdir(parents=True, exist_ok=True)   # only once the data is there: a failed start leaves nothing
 
     torch.manual_seed(config.seed)
-    model = PointNet2SSG(num_classes=len(classes), centers=tuple(config.centers))
+    model = build_model(config, classes)
     opt = torch.optim.Adam(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     if config.schedule == "cosine":
         sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=config.epochs, eta_min=config.lr / 100)
