@@ -1,5 +1,6 @@
 """The shared 40-class PointNet read into the project's own network: its names mapped explicitly,
 every shape checked, anything else refused; its published accuracy reproduced on the test split."""
+import numpy as np
 import pytest
 
 torch = pytest.importorskip("torch", reason="the recognition tests need PyTorch (the recognition extra)")
@@ -98,5 +99,16 @@ def test_fine_tuning_from_the_shared_network_runs_and_resumes(tmp_path):
     assert first["history"][0]["val_full_acc"] > 0.6
     again = train(TrainConfig(epochs=2, **cfg), log=lambda s: None)
     assert again["epochs_done"] == 2 and again["history"][0] == first["history"][0]
+    # Exported as an instrument's weights, it classifies z-up frames as the shared network does.
+    from sprintblur.recognition.evaluate import load_model
+    from sprintblur.recognition.instruments import classify
+    from sprintblur.recognition.train import export_weights
+
+    meta = export_weights(tmp_path / "run" / "best.pt", tmp_path / "w.pt")
+    assert meta["arch"] == "pointnet" and meta["input_columns"] == [0, 2, 1]
+    model, classes = load_model(tmp_path / "w.pt")
+    assert model.input_columns == (0, 2, 1) and len(classes) == 40 and model.input_points == 256
+    result = classify([np.random.default_rng(0).normal(0, 0.3, (500, 3))], weights=tmp_path / "w.pt", repeats=2)
+    assert result.probs.shape == (1, 40) and abs(result.probs.sum() - 1.0) < 1e-5
     with pytest.raises(ValueError, match="needs arch='pointnet'"):
         TrainConfig(init_from=weights).validate()

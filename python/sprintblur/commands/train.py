@@ -104,8 +104,7 @@ def run(args) -> int:
                       num_points=args.num_points, seed=args.seed, threads=args.threads,
                       stop_after_minutes=args.stop_after_minutes, precision=args.precision, arch=args.arch,
                       init_from=args.init_from, source_points=args.source_points)
-    if args.export_to and args.arch != "pointnet2_ssg":
-        raise ValueError("--export-to writes PointNet++ instrument weights; a PointNet run is not exported yet")
+
     result = train(cfg, log=lambda s: print(s, flush=True))
     best = result["best"]
     print(f"done: {result['epochs_done']} epochs, best selection accuracy {best['overall']:.4f} at epoch {best['epoch']}")

@@ -39,11 +39,27 @@ def load_model(path: str | Path | None = None) -> tuple[PointNet2SSG, tuple]:
     ck = safe_load(path, "weights")
     state = state_dict_of(ck, path, "weights file")
     classes = classes_of(ck, path, CLASSES)
-    model = PointNet2SSG(num_classes=len(classes), centers=_centers_of(ck, path))
+    model = network_of(ck, path, len(classes))
     load_into(model, state, path)
     model.eval()
     model.input_points = input_points_of(ck, path)
     return model, classes
+
+
+def network_of(ck: dict, path, n_classes: int):
+    """The untrained network a weights file or checkpoint is for: its ``arch`` (PointNet++ SSG
+    where it does not say, or PointNet with the column order it was trained on)."""
+    arch = ck.get("arch", (ck.get("config") or {}).get("arch", "pointnet2_ssg"))
+    if arch == "pointnet2_ssg":
+        return PointNet2SSG(num_classes=n_classes, centers=_centers_of(ck, path))
+    if arch == "pointnet":
+        from .pointnet import PointNet
+
+        cols = ck.get("input_columns", (0, 1, 2))
+        if not isinstance(cols, (list, tuple)) or sorted(cols) != [0, 1, 2]:
+            raise ValueError(f"{path}: 'input_columns' must order the columns 0, 1, 2, got {cols!r}"[:300])
+        return PointNet(n_classes=n_classes, input_columns=tuple(cols))
+    raise ValueError(f"{path}: unknown network {arch!r} (pointnet2_ssg or pointnet)"[:300])
 
 
 def _centers_of(ck: dict, path) -> tuple:

@@ -307,9 +307,16 @@ def export_weights(checkpoint: str | os.PathLike, dest: str | os.PathLike) -> di
     cfg = ck.get("config", {})
     if not isinstance(cfg, dict):
         raise ValueError(f"{checkpoint}: the checkpoint's 'config' is not a dict")
+    from .evaluate import network_of
+    from .pointnet import PRETRAINED_UP_COLUMNS
+
     classes = classes_of(ck, checkpoint, cfg.get("classes", CLASSES))
     centers = tuple(cfg.get("centers", (512, 128)))
-    load_into(PointNet2SSG(num_classes=len(classes), centers=centers), state, checkpoint, "checkpoint's weights")
+    arch = str(cfg.get("arch", "pointnet2_ssg"))
+    # A PointNet started from the shared network keeps its column order (y up).
+    columns = list(PRETRAINED_UP_COLUMNS if cfg.get("init_from") else (0, 1, 2))
+    net = {"arch": arch, "centers": list(centers), "input_columns": columns}
+    load_into(network_of(net, checkpoint, len(classes)), state, checkpoint, "checkpoint's weights")
     key = "test"
     try:
         if "history" in ck:  # last.pt: the epoch counts from 0 there, the scores are in the history
@@ -323,8 +330,8 @@ def export_weights(checkpoint: str | os.PathLike, dest: str | os.PathLike) -> di
             epoch, score = ck.get("epoch"), ck.get(key)
     except (KeyError, TypeError, IndexError) as e:
         raise ValueError(f"{checkpoint}: the checkpoint's history is damaged ({type(e).__name__}: {e})") from None
-    meta = {"arch": "pointnet2_ssg", "classes": list(classes), "epoch": epoch, key: score,
-            "centers": list(centers), "num_points": int(cfg.get("num_points", 1024)),
+    meta = {**net, "classes": list(classes), "epoch": epoch, key: score,
+            "num_points": int(cfg.get("num_points", 1024)),
             "views": str(cfg.get("views", "full")), "selected_on": key,
             "config": {k: v for k, v in cfg.items() if k not in ("data", "out")}}
     atomic_save(plain({"model": {k: v.detach().clone() for k, v in state.items()}, **meta}), dest)
