@@ -5,9 +5,12 @@ import dataclasses
 import json
 import math
 from dataclasses import dataclass, field
+from typing import Optional
 from pathlib import Path
 
 from .extraction import ExtractionConfig
+from .io.lvx import DeviceInfo
+from .livox_sdk.protocol import BROADCAST_PORT, SENSOR_COMMAND_PORT
 from .methods import METHODS  # noqa: F401  (re-exported; the registry in methods.py holds them)
 from .mounting import Mounting
 
@@ -146,3 +149,26 @@ class StreamConfig:
             raise ValueError("need 2 <= min_frames <= window_frames")
         if self.chain.curve == "sprint" and self.min_frames < 4:
             raise ValueError("the sprint curve needs min_frames >= 4 (3 displacements)")
+
+
+@dataclass
+class LiveOptions:
+    """The live session's settings (``live.receiver.LiveSession``): where packets arrive and from
+    whom, the sensor's handshake, how long, what is written."""
+
+    out_dir: str
+    listen: tuple = ("127.0.0.1", 56001)          # where the data packets arrive
+    sensor: Optional[str] = None                  # handshake with this sensor (else take what comes)
+    sensor_port: int = SENSOR_COMMAND_PORT
+    discovery_port: int = BROADCAST_PORT
+    discovery_timeout: float = 3.0
+    duration: float = 10.0
+    idle_stop: Optional[float] = None             # stop this long after the last packet
+    frame_format: str = "pcd"
+    interval_ns: Optional[int] = None
+    device: DeviceInfo = field(default_factory=DeviceInfo)
+    status: object = None                         # a stream for the status line (None: stderr)
+    status_every: float = 1.0
+    drain_every: float = 0.01                     # hand packets to the job at most this often (s)
+    allow: tuple = ()                             # hosts whose packets are taken (the sensor's implied)
+    max_queue: int = 200_000                      # packets waiting for the job (about 25 s of a Tele-15)

@@ -350,3 +350,44 @@ def test_occupancy_neighbour_axis_equals_a_numpy_reference():
         assert 0 < got.sum() < got.size
     with pytest.raises(ValueError, match="neighbour_axis"):
         model.static_mask(query, 1.0, neighbour_axis=3)
+
+
+def test_packets_from_other_hosts_are_rejected_unread(tmp_path, packets):
+    """Only the allowed host's packets are parsed and kept: well-formed packets and junk from
+    another address (127.0.0.2, a real second socket) are counted and leave no trace."""
+    _, pk = packets
+    raws = [raw for raw, _ in pk[:800]]
+    sess, th, out, port = start_session(tmp_path, allow=("127.0.0.1",))
+    intruder = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    intruder.bind(("127.0.0.2", 0))
+    fake = [bytearray(r) for r in raws[:300]]
+    for f in fake:
+        f[-20:] = b"\x7f" * 20                                  # invented points
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    for i, raw in enumerate(raws):
+        s.sendto(raw, ("127.0.0.1", port))
+        if i < 300:
+            intruder.sendto(bytes(fake[i]), ("127.0.0.1", port))
+            intruder.sendto(os.urandom(1362), ("127.0.0.1", port))
+        if i % 10 == 0:
+            time.sleep(0.001)
+    s.close()
+    intruder.close()
+    th.join(timeout=30)
+    assert not th.is_alive()
+    summary = out["summary"]
+    assert summary["rejected_source_packets"] == 600 and summary["bad_packets"] == 0
+    assert summary["packets"] == 800 and summary["lost_packets"] == 0 and summary["queue_dropped_packets"] == 0
+    kept = read_lvx(str(tmp_path / "live" / "recording.lvx"))
+    src = read_lvx(packets[0])
+    assert np.array_equal(kept.points, src.points[:800 * 96])   # not one invented point
+
+
+def test_the_allowed_hosts_are_checked():
+    from sprintblur.livox_sdk.packet_stats import SourceFilter
+
+    f = SourceFilter(("127.0.0.1", " 10.0.0.5"))
+    assert f.accepts("10.0.0.5") and not f.accepts("10.0.0.6") and f.rejected == 1
+    assert SourceFilter(()).accepts("1.2.3.4")
+    with pytest.raises(ValueError, match="not an IP address"):
+        SourceFilter(("sensor.local",))

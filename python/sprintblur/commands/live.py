@@ -77,6 +77,9 @@ def register(sub) -> None:
     p.add_argument("--sensor-port", type=int, default=65000, help="the sensor's command port (default 65000)")
     p.add_argument("--discovery-port", type=int, default=55000, help="port of the sensor's broadcasts (default 55000)")
     p.add_argument("--discovery-timeout", type=float, default=3.0, help="seconds to wait for a broadcast (default 3)")
+    p.add_argument("--allow", metavar="IP[,IP...]", default=None,
+                   help="with --listen: take packets only from these hosts (--sensor takes only the sensor's); "
+                        "others are counted (rejected_source_packets) and never parsed")
     p.add_argument("--point-interval-ns", type=int, default=None,
                    help="time between points of a packet (default: from the device or data type)")
     add_stream_options(p)
@@ -102,15 +105,19 @@ def run(args) -> int:
         listen = (local_ip_towards(args.sensor), args.data_port)
     else:
         listen = parse_hostport(args.listen)
+    allow = tuple(a for a in (args.allow or "").split(",") if a.strip())
+    if allow and args.sensor:
+        raise ValueError("--allow goes with --listen (--sensor takes only the sensor's packets)")
     m = cfg.mount
     device = DeviceInfo(extrinsic_enable=1 if args.mount else 0, roll=m.roll, pitch=m.pitch, yaw=m.yaw,
                         x=m.x, y=m.y, z=m.z)
     opt = LiveOptions(args.output, listen=listen, sensor=args.sensor, sensor_port=args.sensor_port,
                       discovery_port=args.discovery_port, discovery_timeout=args.discovery_timeout,
                       duration=args.duration, idle_stop=args.idle_stop, frame_format=args.format,
-                      interval_ns=args.point_interval_ns, device=device)
+                      interval_ns=args.point_interval_ns, device=device, allow=allow)
     s = LiveSession(opt, cfg).run()
-    print(f"{s['packets']} packets, {s['points']} points, {s['lost_packets']} lost; {s['frames']} frames, "
+    rejected = f", {s['rejected_source_packets']} from other hosts rejected" if s["rejected_source_packets"] else ""
+    print(f"{s['packets']} packets, {s['points']} points, {s['lost_packets']} lost{rejected}; {s['frames']} frames, "
           f"latency p50 {s['latency_ms_p50']} ms, p99 {s['latency_ms_p99']} ms; wrote {args.output}")
     return 0
 

@@ -14,36 +14,18 @@ import socket
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
 from typing import Optional
 
 import numpy as np
 
-from ..io.lvx import DeviceInfo, LvxStreamWriter
+from ..config import LiveOptions
+from ..io.lvx import LvxStreamWriter
 from ..io.writers import FORMATS
 from ..livox_sdk import protocol as P
-from ..livox_sdk.packet_stats import PacketStats
+from ..livox_sdk.packet_stats import PacketStats, SourceFilter
 from .stream import StreamConfig, StreamJob
 
 RECORDING_NAME, FRAMES_DIR = "recording.lvx", "frames"   # what a session folder holds
-
-
-@dataclass
-class LiveOptions:
-    out_dir: str
-    listen: tuple = ("127.0.0.1", 56001)          # where the data packets arrive
-    sensor: Optional[str] = None                  # handshake with this sensor (else take what comes)
-    sensor_port: int = P.SENSOR_COMMAND_PORT
-    discovery_port: int = P.BROADCAST_PORT
-    discovery_timeout: float = 3.0
-    duration: float = 10.0
-    idle_stop: Optional[float] = None             # stop this long after the last packet
-    frame_format: str = "pcd"
-    interval_ns: Optional[int] = None
-    device: DeviceInfo = field(default_factory=DeviceInfo)
-    status: object = None                         # a stream for the status line (None: stderr)
-    status_every: float = 1.0
-    drain_every: float = 0.01                     # hand packets to the job at most this often (s)
 
 
 class LiveSession:
@@ -59,6 +41,8 @@ class LiveSession:
             raise ValueError(f"duration must be a finite number of seconds > 0, got {options.duration!r}")
         self.out = out
         self.stats = PacketStats(options.interval_ns, options.device.device_type)
+        self.sources = SourceFilter(tuple(options.allow) + ((options.sensor,) if options.sensor else ()))
+        self.queue_dropped = 0
         self.queue: collections.deque = collections.deque()
         self.stop = threading.Event()
         self.last_packet = self.sensor_info = None
@@ -68,11 +52,13 @@ class LiveSession:
         sock.settimeout(0.1)
         while not self.stop.is_set():
             try:
-                data = sock.recv(65536)
+                data, (host, _port) = sock.recvfrom(65536)[:2]
             except socket.timeout:
                 continue
             except OSError:
                 break
+            if not self.sources.accepts(host):
+                continue
             wall = time.monotonic()
             try:
                 pk = P.parse_data_packet(data)
@@ -83,6 +69,9 @@ class LiveSession:
                 continue
             writer.add(data, pk.timestamp_ns)
             self.last_packet = wall
+            if len(self.queue) >= self.opt.max_queue:   # the job this far behind: counted, not kept
+                self.queue_dropped += 1
+                continue
             self.queue.append((pk, wall))
 
     def _write_frame(self, frame):
@@ -178,7 +167,8 @@ class LiveSession:
         summary = {
             "packets": s.packets, "points": s.points, "lost_packets": s.lost, "bad_packets": s.bad,
             "duplicate_packets": s.duplicates, "reordered_packets": s.reordered, "late_packets": job.late,
-            "restarts": s.restarts, "imu_packets": s.imu, "frames": len(frames), "frames_closed": job.frames_closed,
+            "restarts": s.restarts, "imu_packets": s.imu, "rejected_source_packets": self.sources.rejected,
+            "queue_dropped_packets": self.queue_dropped, "frames": len(frames), "frames_closed": job.frames_closed,
             "frames_without_runner": job.step.without_runner, "frames_held": sum(f.held for f in frames),
             "frames_at_end": sum(f.at_end for f in frames), "frame_write_errors": self.write_errors,
             "latency_ms_p50": _pct(steady, 50), "latency_ms_p99": _pct(steady, 99),

@@ -64,3 +64,27 @@ class PacketStats:
     @property
     def lost(self) -> int:
         return self._closed_lost + sum(self._lost(s) for s in list(self._streams.values()))
+
+
+class SourceFilter:
+    """Which hosts' datagrams are parsed at all: the sensor's (``--sensor`` implies it) or those
+    allowed (``--allow`` with ``--listen``); every host where none is named. Others are counted in
+    ``rejected`` and dropped unread, so nobody else on the network puts a point in the recording."""
+
+    def __init__(self, allow=()):
+        import ipaddress
+
+        hosts = set()
+        for a in allow:
+            try:
+                hosts.add(str(ipaddress.ip_address(str(a).strip())))
+            except ValueError:
+                raise ValueError(f"not an IP address to accept packets from: {a!r}") from None
+        self.allow = frozenset(hosts)
+        self.rejected = 0
+
+    def accepts(self, host: str) -> bool:
+        if not self.allow or host in self.allow:
+            return True
+        self.rejected += 1
+        return False

@@ -22,7 +22,7 @@ import torch
 
 from .checkpoint import classes_of, load_into, safe_load, state_dict_of
 from .data import normalize_unit_sphere
-from .model import CLASSES, PointNet2SSG
+from .model import CLASSES, PointNet2SSG, network_of
 
 WEIGHTS = Path(__file__).parent / "weights" / "pointnet2_ssg_5class.pt"
 WEIGHTS_LIDAR40 = Path(__file__).parent / "weights" / "pointnet2_ssg_lidar40.pt"
@@ -44,30 +44,6 @@ def load_model(path: str | Path | None = None) -> tuple[PointNet2SSG, tuple]:
     model.eval()
     model.input_points = input_points_of(ck, path)
     return model, classes
-
-
-def network_of(ck: dict, path, n_classes: int):
-    """The untrained network a weights file or checkpoint is for: its ``arch`` (PointNet++ SSG
-    where it does not say, or PointNet with the column order it was trained on)."""
-    arch = ck.get("arch", (ck.get("config") or {}).get("arch", "pointnet2_ssg"))
-    if arch == "pointnet2_ssg":
-        return PointNet2SSG(num_classes=n_classes, centers=_centers_of(ck, path))
-    if arch == "pointnet":
-        from .pointnet import PointNet
-
-        cols = ck.get("input_columns", (0, 1, 2))
-        if not isinstance(cols, (list, tuple)) or sorted(cols) != [0, 1, 2]:
-            raise ValueError(f"{path}: 'input_columns' must order the columns 0, 1, 2, got {cols!r}"[:300])
-        return PointNet(n_classes=n_classes, input_columns=tuple(cols))
-    raise ValueError(f"{path}: unknown network {arch!r} (pointnet2_ssg or pointnet)"[:300])
-
-
-def _centers_of(ck: dict, path) -> tuple:
-    c = ck.get("centers", (512, 128))
-    if not isinstance(c, (list, tuple)) or len(c) != 2 or not all(isinstance(v, int) and v >= 1 for v in c) \
-            or c[1] > c[0]:
-        raise ValueError(f"{path}: 'centers' must be two counts c1 >= c2 >= 1, got {c!r}"[:300])
-    return tuple(c)
 
 
 def input_points_of(ck: dict, path) -> int:

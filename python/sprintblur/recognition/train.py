@@ -307,7 +307,7 @@ def export_weights(checkpoint: str | os.PathLike, dest: str | os.PathLike) -> di
     cfg = ck.get("config", {})
     if not isinstance(cfg, dict):
         raise ValueError(f"{checkpoint}: the checkpoint's 'config' is not a dict")
-    from .evaluate import network_of
+    from .model import network_of
     from .pointnet import PRETRAINED_UP_COLUMNS
 
     classes = classes_of(ck, checkpoint, cfg.get("classes", CLASSES))
