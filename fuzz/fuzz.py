@@ -17,8 +17,9 @@ import sys
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 
-def _instrument_readers(atheris):
-    """Coverage instrumentation of every function of sprintblur.io, patched in place (the package is
+def _instrument_readers(atheris, family):
+    """Coverage instrumentation of every function of sprintblur.io (and, for the network target,
+    of the Livox SDK protocol and the live frame assembly), patched in place (the package is
     installed editable, past the import hook of ``atheris.instrument_imports``)."""
     import importlib
     import inspect
@@ -27,12 +28,15 @@ def _instrument_readers(atheris):
     import sprintblur.io as pkg
 
     seen = set()
-    for info in pkgutil.iter_modules(pkg.__path__):
-        mod = importlib.import_module(f"sprintblur.io.{info.name}")
+    names = [f"sprintblur.io.{info.name}" for info in pkgutil.iter_modules(pkg.__path__)]
+    if family == "net":
+        names += ["sprintblur.livox_sdk.protocol", "sprintblur.livox_sdk.packet_stats", "sprintblur.live.stream"]
+    for name in names:
         # Not readers; and the LAZ worker's pipe reads return as the kernel hands bytes over, so its
         # loop counts (coverage) would differ from run to run and the short pass would not repeat.
-        if info.name in ("writers", "atomic", "laz_worker", "laz_worker_main"):
+        if name.rsplit(".", 1)[1] in ("writers", "atomic", "laz_worker", "laz_worker_main"):
             continue
+        mod = importlib.import_module(name)
         for obj in list(vars(mod).values()):
             funcs = [obj] if inspect.isfunction(obj) else (
                 [v for v in vars(obj).values() if inspect.isfunction(v)] if inspect.isclass(obj) else [])
@@ -92,7 +96,7 @@ def main(argv):
         return
     import atheris
 
-    _instrument_readers(atheris)
+    _instrument_readers(atheris, family)
     from targets import Target
 
     target = Target(family, ros2_metadata=meta)

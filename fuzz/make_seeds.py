@@ -99,6 +99,21 @@ def main(out):
             p = os.path.join(tmp, name)
             np.save(p, arr)
             _put(out, "npy", name, open(p, "rb").read())
+        # Datagrams: real data packets of the default run's kind and the SDK's command frames.
+        from sprintblur.livox_sdk import protocol as P
+
+        def datagrams(items):
+            return b"".join(len(d).to_bytes(2, "little") + d for d in items)
+
+        recs = rng.integers(-3000, 3000, (96, 3)).astype("<i4")
+        refl = rng.integers(0, 255, 96).astype("u1")
+        body = b"".join(x.tobytes() + bytes([r, 0]) for x, r in zip(recs, refl))
+        stream = [P.build_data_packet(2, 10_000_000 + k * 400_000, body) for k in range(300)]
+        _put(out, "net", "stream.bin", datagrams(stream))
+        cmds = [P.broadcast_message(0, "0TFDH5SIM000001"), P.handshake_request(1, "127.0.0.1", 56001, 56002),
+                P.heartbeat_ack(2), P.sampling_request(3, True)]
+        _put(out, "net", "commands.bin", datagrams(cmds + stream[:20]))
+        _put(out, "net", "restart.bin", datagrams(stream[:100] + [P.build_data_packet(2, 5_000_000, body)] + stream[100:160]))
         # Bags (ROS 1 and the .db3 of a ROS 2 bag, whose metadata.yaml the rosbag2 target keeps fixed).
         from test_io_rosbag import CUSTOM, _cloud2, _custom, _store, _write
 

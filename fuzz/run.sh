@@ -20,10 +20,10 @@ shift || true
 runs=1000000
 if [[ $mode == --long && $# -gt 0 && $1 =~ ^[0-9]+$ ]]; then runs=$1; shift; fi
 families=("$@")
-[[ ${#families[@]} -eq 0 ]] && families=(lvx lvx2 pcd ply las text npy npz rosbag1 rosbag2 cli)
+[[ ${#families[@]} -eq 0 ]] && families=(lvx lvx2 pcd ply las text npy npz rosbag1 rosbag2 cli net)
 # Short-pass runs a family: 20,000 where an input takes under a millisecond or two; the bag readers
 # open a database or an index for every input and the CLI starts a command, so fewer there.
-declare -A short_runs=([rosbag1]=3000 [rosbag2]=1200 [cli]=3000)
+declare -A short_runs=([rosbag1]=3000 [rosbag2]=1200 [cli]=3000 [net]=10000)
 out=build/fuzz
 mkdir -p "$out/corpus" "$out/findings" "$out/logs"
 PYTHONHASHSEED=0 python fuzz/make_seeds.py "$out/seeds" || exit 2

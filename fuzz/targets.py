@@ -4,7 +4,11 @@ A target writes the bytes to a file on a tmpfs (the readers take paths, and seve
 the file), reads it with the family's reader, streams it with ``iter_chunks`` where the format
 streams, and accepts exactly two outcomes: a result, or a ValueError that names the file. Any
 other exception escapes and is a finding. The CLI target runs ``sprintblur info FILE`` and
-accepts only exit codes 0 and 2.
+accepts only exit codes 0 and 2. The network target ("net") takes a sequence of datagrams (each a
+little-endian u16 length and that many bytes): every datagram goes through the SDK command-frame
+parser (and the broadcast parser where it is one) and the data-packet parser, each of which may
+refuse it only with a ValueError, and the data packets go on, in order, into the live frame
+assembly (``live.stream.StreamJob``), which must take whatever arrives.
 """
 from __future__ import annotations
 
@@ -29,7 +33,9 @@ FAMILIES = {
     "rosbag1": ("input.bag", "rosbag", True),
     "rosbag2": ("bag/bag_0.db3", "rosbag", True),
     "cli": ("input.pcd", None, False),    # the CLI's input handling; the seeds are files of every kind
+    "net": ("datagrams.bin", None, False),  # UDP datagrams as the live session takes them
 }
+MAX_DATAGRAMS = 4000                       # per input: a few frames of a Tele-15
 
 
 class Target:
@@ -63,6 +69,8 @@ class Target:
     def __call__(self, data: bytes):
         with open(self.path, "wb") as f:
             f.write(data)
+        if self.family == "net":
+            return self._net(data)
         if self.family == "cli":
             return self._cli()
         for step in (self._whole, self._chunks) if self.streams else (self._whole,):
@@ -79,6 +87,29 @@ class Target:
     def _chunks(self):
         for rec in self._iter(self.read_path, format=self.format, chunk_points=50_000):
             assert len(rec.points) == len(rec.times)
+
+    def _net(self, data: bytes):
+        from sprintblur.live.stream import StreamJob
+        from sprintblur.livox_sdk import protocol as P
+
+        packets, at = [], 0
+        while at + 2 <= len(data) and len(packets) < MAX_DATAGRAMS:
+            n = int.from_bytes(data[at:at + 2], "little")
+            datagram, at = data[at + 2:at + 2 + n], at + 2 + n
+            try:
+                cmd = P.parse_frame(datagram)
+                if cmd.key == (P.GENERAL, P.ID_BROADCAST):
+                    P.parse_broadcast(cmd)
+            except ValueError:
+                pass
+            try:
+                packets.append(P.parse_data_packet(datagram))
+            except ValueError:
+                pass
+        job = StreamJob(clock=lambda: 0.0)
+        for i in range(0, len(packets), 37):          # in blocks, as the session drains its queue
+            job.add_packets(packets[i:i + 37], lambda dt: P.interval_for(dt, None), [0.0] * len(packets[i:i + 37]))
+        job.finish()
 
     def _cli(self):
         from sprintblur.cli import main
