@@ -26,7 +26,7 @@ families=("$@")
 declare -A short_runs=([rosbag1]=3000 [rosbag2]=1200 [cli]=3000 [net]=10000)
 out=build/fuzz
 mkdir -p "$out/corpus" "$out/findings" "$out/logs"
-PYTHONHASHSEED=0 python fuzz/make_seeds.py "$out/seeds" || exit 2
+PYTHONHASHSEED=0 "${PYTHON:-python}" fuzz/make_seeds.py "$out/seeds" || exit 2
 # Addresses the same on every run (id()-ordered containers in the readers otherwise change the path
 # a pass takes); where the container forbids it the pass still runs, only no longer repeatable.
 norandom=(setarch "$(uname -m)" -R)
@@ -53,7 +53,7 @@ for fam in "${families[@]}"; do
     mkdir -p "$scratch"
     start=$(date +%s)
     PYTHONHASHSEED=0 RUST_BACKTRACE=0 SPRINTBLUR_FUZZ_DIR=$scratch timeout --signal=INT --kill-after=30 "$limit" \
-        nice -n 10 "${norandom[@]}" python fuzz/fuzz.py "$fam" -seeds="$out/seeds" "$corpus" "$out/seeds/$fam" \
+        nice -n 10 "${norandom[@]}" "${PYTHON:-python}" fuzz/fuzz.py "$fam" -seeds="$out/seeds" "$corpus" "$out/seeds/$fam" \
         "${budget[@]}" -rss_limit_mb=2048 -timeout=60 -max_len=65536 -print_final_stats=1 \
         -artifact_prefix="$out/findings/$fam-" >"$out/logs/$fam.log" 2>&1
     rc=$?

@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Sets up everything sprintblur needs on a Debian machine: the system libraries (PCL, Eigen,
-# nanoflann, Catch2), then the package itself with `pip install .`.
+# nanoflann, Catch2), then the package itself with `pip install .`, into the interpreter that
+# scripts/python_env.sh picks (a virtual environment: the active one, or the checkout's .venv).
 #   SPRINTBLUR_EXTRAS   pip extras to install (default: test,recognition)
+#   PYTHON              install into this interpreter instead
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -17,7 +19,8 @@ if ((${#missing[@]})); then
   DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
 fi
 
-PYTHON=${PYTHON:-python3}
+source scripts/python_env.sh
+echo "setup: installing into $PYTHON"
 command -v cmake >/dev/null || "$PYTHON" -m pip install -q "cmake>=3.18"
 # The sanitizer job configures the extension with CMake directly, outside pip's build isolation.
 "$PYTHON" -c "import pybind11" 2>/dev/null || "$PYTHON" -m pip install -q "pybind11>=2.12"

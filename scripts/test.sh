@@ -23,7 +23,7 @@ for a in "$@"; do
   esac
 done
 ((${#stages[@]})) || { ((quick)) && stages=(cpp python) || stages=(cpp python nopcl sanitize fuzz); }
-PYTHON=${PYTHON:-python3}
+source scripts/python_env.sh
 summary=()
 timed() {   # timed NAME COMMAND...: run, print and remember the wall time
   local name=$1 start=$SECONDS
