@@ -269,6 +269,15 @@ def test_profile_output(tmp_path, analysis):
         write_profile(out, analysis)
 
 
+def test_no_empty_panel_without_a_body_mass(tmp_path, rec):
+    r = rec.labels == rec.LABELS.index("runner")
+    a = analyze_sprint(rec.points_track()[r], rec.times[r])
+    write_profile(tmp_path / "p", a)
+    page = (tmp_path / "p" / "index.html").read_text()
+    assert not (tmp_path / "p" / "force_velocity.png").exists() and "force_velocity.png" not in page
+    assert "fv: needs the body mass" in page and (tmp_path / "p" / "velocity.png").exists()
+
+
 def test_posture_follows_the_lean(rec, analysis):
     po = analysis.profile["posture"]
     lean = np.array(po["lean_deg"])

@@ -80,7 +80,9 @@ def run(args) -> int:
 
     from ._common import sprint_analysis
 
-    sprint, sprint_note = sprint_analysis(study.points, study.times)
+    # The simulated runner's mass and stature, as a coach would give them: the force-velocity profile.
+    sprint, sprint_note = sprint_analysis(study.points, study.times, body_mass=rec.config.body_mass,
+                                          stature=rec.config.height)
     truth = rec.config.sprint
     print(f"\n{sprint_note} (simulated: MSS {truth.v_max:.2f} m/s, tau {truth.tau:.2f} s)")
 

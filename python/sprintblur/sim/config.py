@@ -71,6 +71,7 @@ class SimConfig:
     t_start: float = 0.0              # sprint time of the recording's first point (s)
     seed: int = 0
     height: float = 1.75              # runner's stature (m)
+    body_mass: float = 75.0           # runner's mass (kg): not simulated, what a coach would tell the analysis
     surface_samples: int = 4000       # dense true-surface points per frame
     sprint: SprintParams = field(default_factory=SprintParams)
     sensor: SensorParams = field(default_factory=SensorParams)
@@ -119,6 +120,8 @@ class SimConfig:
             raise ValueError("surface_samples must be an integer in 100..200000")
         if not (1.0 <= self.height <= 2.3):
             raise ValueError(f"height must be within 1.0..2.3 m, got {self.height}")
+        if not (isinstance(self.body_mass, (int, float)) and 30.0 <= self.body_mass <= 200.0):
+            raise ValueError(f"body_mass must be within 30..200 kg, got {self.body_mass!r}")
         if self.trace is not None and not isinstance(self.trace, str):
             raise ValueError(f"trace must be the path of a sprint-trace CSV, got {self.trace!r}")
         if self.motion is not None and not isinstance(self.motion, str):
@@ -139,6 +142,8 @@ class SimConfig:
         d["scene"] = self.scene.to_dict()
         if self.pose_time is None:
             del d["pose_time"]  # so a moving runner's key (and cache) is what it always was
+        if self.body_mass == 75.0:
+            del d["body_mass"]  # likewise
         from .trace import trace_digest
 
         for name in ("trace", "motion"):  # likewise; a file's key holds its content, not only its path

@@ -81,9 +81,9 @@ def _plots(folder, analysis):
     fig.savefig(os.path.join(folder, "velocity.png"), dpi=110)
     plt.close(fig)
 
-    fig, ax = plt.subplots(figsize=(6, 4))
     fv = pr["fv"]
-    if fv:
+    if fv:            # without a body mass there is no profile: no panel (it is listed unresolved)
+        fig, ax = plt.subplots(figsize=(6, 4))
         vv = np.linspace(0, fv["V0"], 50)
         ax.plot(vv, fv["F0"] * (1 - vv / fv["V0"]), label=f"F0 {fv['F0']:.0f} N, V0 {fv['V0']:.2f} m/s, "
                                                           f"Pmax {fv['Pmax']:.0f} W")
@@ -93,13 +93,11 @@ def _plots(folder, analysis):
         ax.set_xlim(0, max(fv["V0"], fv.get("V0_opt", 0)) * 1.02)
         ax.set_ylim(0, max(fv["F0"], fv.get("F0_opt", 0)) * 1.05)
         ax.legend()
-    else:
-        ax.text(0.5, 0.5, "no body mass given: no force-velocity profile", ha="center", transform=ax.transAxes)
-    ax.set_xlabel("velocity (m/s)")
-    ax.set_ylabel("horizontal force (N)")
-    fig.tight_layout()
-    fig.savefig(os.path.join(folder, "force_velocity.png"), dpi=110)
-    plt.close(fig)
+        ax.set_xlabel("velocity (m/s)")
+        ax.set_ylabel("horizontal force (N)")
+        fig.tight_layout()
+        fig.savefig(os.path.join(folder, "force_velocity.png"), dpi=110)
+        plt.close(fig)
 
     fig, ax = plt.subplots(figsize=(7, 4))
     st = pr["steps"]
@@ -153,7 +151,7 @@ def _html(folder, pr):
                     f"<td>{f(s['contact_time'])}</td><td>{f(s['flight_time'])}</td>"
                     f"<td>{'seen' if s['detected'] else 'inferred'}</td></tr>" for i, s in enumerate(pr["steps"]))
     unresolved = "".join(f"<li>{html.escape(u)}</li>" for u in pr["unresolved"]) or "<li>none</li>"
-    imgs = "".join(f'<p><img src="{p}" alt="{p}"></p>' for p in PLOTS)
+    imgs = "".join(f'<p><img src="{p}" alt="{p}"></p>' for p in PLOTS if p != "force_velocity.png" or pr["fv"])
     page = f"""<!DOCTYPE html><html><head><meta charset="utf-8"><title>Sprint profile</title>
 <style>body{{font-family:sans-serif;max-width:60em;margin:2em auto}}td,th{{padding:2px 10px;border-bottom:1px solid #ddd}}</style>
 </head><body><h1>Sprint profile</h1><table>{table}</table>
