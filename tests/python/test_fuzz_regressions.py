@@ -298,3 +298,33 @@ def test_the_short_fuzz_pass_is_the_same_pass_every_time():
         with open(os.path.join(root, "build", "fuzz", "logs", "pcd.log")) as f:
             traces.append(_pass_trace(f.read()))
     assert len(traces[0]) > 5 and traces[0] == traces[1]
+
+
+NET = os.path.join(os.path.dirname(__file__), "data", "fuzz-net")
+
+
+def test_the_network_findings_are_taken(tmp_path):
+    """Datagram sequences the network fuzz target found (fuzz/targets.py, family "net"): one data
+    packet stamped 2^63 - 1 ns passed the packet parser and then stopped the live job (its points'
+    times overflowed int64) - one datagram from anyone on the network ended the session."""
+    import sys
+
+    from sprintblur.livox_sdk import protocol as P
+
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    sys.path.insert(0, os.path.join(root, "fuzz"))
+    try:
+        from targets import Target
+    finally:
+        sys.path.pop(0)
+    t = Target("net")
+    try:
+        for name in sorted(os.listdir(NET)):
+            with open(os.path.join(NET, name), "rb") as f:
+                t(f.read())                       # the job takes whatever arrives
+    finally:
+        t.close()
+    late = P.build_data_packet(2, 2**63 - 1, bytes(14 * 96))
+    with pytest.raises(ValueError, match="beyond 2\\^62"):
+        P.parse_data_packet(late)
+    assert P.parse_data_packet(P.build_data_packet(2, 2**62, bytes(14 * 96))).timestamp_ns == 2**62

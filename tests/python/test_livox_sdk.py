@@ -136,7 +136,7 @@ def test_bad_data_packets():
         P.parse_data_packet(good[:-1])
     with pytest.raises(ValueError, match="unknown data type"):
         P.parse_data_packet(good[:9] + b"\x09" + good[10:])
-    with pytest.raises(ValueError, match="int64"):
+    with pytest.raises(ValueError, match="beyond 2\\^62"):
         P.parse_data_packet(good[:10] + b"\xff" * 8 + good[18:])
     with pytest.raises(ValueError, match="timestamp type"):
         P.parse_data_packet(good[:8] + b"\x07" + good[9:])

@@ -49,7 +49,7 @@ MAX_FRAME = 1400                        # the SDK's largest command frame fits o
 DATA_HEADER = lp.DATA_HEADER                 # 18 bytes
 assert HEADER.size == 9 and DATA_HEADER.size == 18
 
-_INT64_MAX = 2 ** 63 - 1
+_TIMESTAMP_LIMIT = 2 ** 62
 _CRC16_SEED = 0x4C49
 _CRC32_SEED = 0x564F580A
 
@@ -224,10 +224,12 @@ def parse_data_packet(data: bytes) -> DataPacket:
         raise ValueError(f"data type {dtype} packet must be {want} bytes, got {len(data)}")
     if tst in (0, 1, 4):           # a u64 of ns (checked here: the receiving path stays cheap)
         (ts,) = struct.unpack("<Q", tsraw)
-        if ts > _INT64_MAX:
-            raise ValueError(f"package timestamp {ts} ns does not fit in int64 ns")
     else:
         ts = int(lp.decode_timestamps(np.array([tst]), np.frombuffer(tsraw, np.uint8))[0])
+    # Its points' times must stay inside int64 ns as well: 2^62 ns (146 years since power-on, or
+    # the year 2116 as UTC) leaves room for any packet's points.
+    if not 0 <= ts <= _TIMESTAMP_LIMIT:
+        raise ValueError(f"package timestamp {ts} ns is beyond 2^62 ns (a damaged timestamp)")
     return DataPacket(ver, slot, lid, status, tst, dtype, ts, data)
 
 
