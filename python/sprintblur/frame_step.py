@@ -18,7 +18,7 @@ import numpy as np
 from . import extraction, filters
 from .frames import Frame
 from .methods import method as method_entry
-from .pipeline import process_methods
+from .pipeline import FrameParameters, process_methods, sor_min_points
 
 
 @dataclass
@@ -50,19 +50,15 @@ class CorrectedFrame:
 
 
 def frame_table(frames) -> dict:
-    """Per-frame columns of corrected frames (as ``FrameParameters.as_table``, and the speed)."""
+    """Per-frame columns of corrected frames (``FrameParameters.as_table``, and the speed)."""
     f = list(frames)
-    cols = {"frame_index": np.array([x.index for x in f], np.int64), "t_ref": np.array([x.t_ref for x in f]),
-            "r_t": np.array([x.r_t for x in f]), "y_t": np.array([x.y_t for x in f]),
-            "z_t": np.array([x.z_t for x in f]), "n_raw": np.array([x.n_raw for x in f], np.int64),
-            "n_sor": np.array([x.n_sor for x in f], np.int64), "n_out": np.array([x.n_out for x in f], np.int64)}
-    cen = np.array([x.centroid for x in f]).reshape(-1, 3)
-    head = np.array([x.head for x in f]).reshape(-1, 3)
-    for a, name in enumerate("xyz"):
-        cols[f"centroid_{name}"] = cen[:, a]
-        cols[f"head_{name}"] = head[:, a]
-    cols["speed"] = np.array([x.speed for x in f])
-    return cols
+    ints = {k: np.array([getattr(x, k) for x in f], np.int64) for k in ("n_raw", "n_sor", "n_out")}
+    params = FrameParameters(frame_index=np.array([x.index for x in f], np.int64),
+                             t_ref=np.array([x.t_ref for x in f]), r_t=np.array([x.r_t for x in f]),
+                             y_t=np.array([x.y_t for x in f]), z_t=np.array([x.z_t for x in f]), **ints,
+                             centroid=np.array([x.centroid for x in f]).reshape(-1, 3),
+                             head=np.array([x.head for x in f]).reshape(-1, 3))
+    return {**params.as_table(), "speed": np.array([x.speed for x in f])}
 
 
 class FrameStep:
@@ -105,8 +101,7 @@ class FrameStep:
         cfg = self.chain
         t_ref = t_start + 0.5 * cfg.frame_duration
         chosen = self._runner(points, sensor, t_ref)
-        need = cfg.sor_k + 1 if cfg.sor_definition == "pcl" else max(cfg.sor_k, 2)
-        if chosen.size < max(need, 1):
+        if chosen.size < max(sor_min_points(cfg), 1):
             self.without_runner += 1
             return []
         fr = Frame(index, t_start, t_start + cfg.frame_duration, points[chosen], times[chosen], chosen)

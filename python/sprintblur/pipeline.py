@@ -198,7 +198,7 @@ def _prepare(frames, t_ref, config: ChainConfig, need_times: bool, names) -> _Pr
             if t.shape != (d.shape[0],):
                 raise ValueError(f"frame {i}: {d.shape[0]} points but times of shape {t.shape}")
 
-    need = config.sor_k + 1 if config.sor_definition == "pcl" else max(config.sor_k, 2)
+    need = sor_min_points(config)
     sparse = [i for i, (d, _) in enumerate(checked) if d.shape[0] < need]
     frames = list(frames)
     keep_frames = list(range(len(checked)))
@@ -218,6 +218,12 @@ def _prepare(frames, t_ref, config: ChainConfig, need_times: bool, names) -> _Pr
     if len(checked) < 2:
         raise ValueError(f"the chain needs at least two frames with points, got {len(checked)}")
     return _Prepared(checked, frames, times, t_ref, frame_ids, keep_frames)
+
+
+def sor_min_points(config: ChainConfig) -> int:
+    """The fewest points a frame needs for SOR with the configuration's k (PCL's definition counts
+    the point itself among its k + 1 nearest)."""
+    return config.sor_k + 1 if config.sor_definition == "pcl" else max(config.sor_k, 2)
 
 
 @dataclass

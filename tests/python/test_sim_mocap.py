@@ -111,3 +111,15 @@ def test_a_motion_run_is_seen_and_found_as_the_default_run(default_rec, name):
     assert g["proposed"] < 0.6 * g["sor"]
     # The truth is exact: each runner point lies on the body posed at its frame's reference time.
     assert np.isfinite(rec.truth[rec.labels == 0]).all()
+
+
+def test_the_smallest_turns_take_each_vector_onto_the_other():
+    from sprintblur.sim.mocap import _turns
+
+    u = np.array([[0.0, 0.0, -1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.3, -0.2, 0.9]])
+    d = np.array([[0.0, 0.99, -0.14], [1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [-0.3, 0.2, -0.9]])
+    r = _turns(u, d)
+    np.testing.assert_allclose(np.einsum("mij,mj->mi", r, u / np.linalg.norm(u, axis=1, keepdims=True)),
+                               d / np.linalg.norm(d, axis=1, keepdims=True), atol=1e-12)
+    np.testing.assert_allclose(r @ np.swapaxes(r, 1, 2), np.broadcast_to(np.eye(3), r.shape), atol=1e-12)
+    np.testing.assert_allclose(np.linalg.det(r), 1.0, atol=1e-12)

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .body import SEGMENT_INDEX, SEGMENTS
-from .kinematics import SprintKinematics, SprintParams, _rot_x, _rot_y, _rot_z
+from .kinematics import SprintKinematics, SprintParams, _rot_x, _rot_y, _rot_z, chain_origins
 
 PEOPLE = ("sprinter", "coach", "walker")
 LANE_WIDTH = 1.22
@@ -133,10 +133,7 @@ class WalkingKinematics:
             rot[:, I[f"upper_arm_{side}"]] = up
             rot[:, I[f"forearm_{side}"]] = up @ _rot_y(np.full(m, -np.radians(20.0)))
             rot[:, I[f"hand_{side}"]] = rot[:, I[f"forearm_{side}"]]
-        rel = np.empty((m, len(SEGMENTS), 3))
-        for s in range(len(SEGMENTS)):
-            par = self.body.parent[s]
-            rel[:, s] = 0.0 if par < 0 else rel[:, par] + rot[:, par] @ self.body.offset[s]
+        rel = chain_origins(self.body, rot, np.zeros((m, 3)))
         hz = _rot_z(np.full(m, self.heading))
         height = (0.91 + 0.02 * np.cos(2 * phase)) * k
         root = np.stack([self.x + self.speed * t * np.cos(self.heading),

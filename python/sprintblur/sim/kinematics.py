@@ -76,6 +76,17 @@ class SprintParams:
         return asdict(self)
 
 
+def chain_origins(body, rot, root) -> np.ndarray:
+    """(M, S, 3) origins of the body's anatomical segments: the root (pelvis) at ``root`` (M, 3),
+    each child at its parent's origin plus the parent's rotation of its rest offset."""
+    pos = np.empty(rot.shape[:1] + (len(SEGMENTS), 3))
+    pos[:, 0] = root
+    for s in range(1, len(SEGMENTS)):
+        par = body.parent[s]
+        pos[:, s] = pos[:, par] + rot[:, par] @ body.offset[s]
+    return pos
+
+
 def _rot_x(a):
     c, s = np.cos(a), np.sin(a)
     o, z = np.ones_like(a), np.zeros_like(a)
@@ -341,14 +352,7 @@ class SprintKinematics:
             rot[:, I[f"thigh_{side}"]] = _rot_z(-0.5 * twist) @ _rot_y(-hip)
             rot[:, I[f"shank_{side}"]] = _rot_z(-0.5 * twist) @ _rot_y(-(hip - knee))
             rot[:, I[f"foot_{side}"]] = _rot_z(-0.5 * twist) @ _rot_y(foot)
-        pos = np.empty((m, S, 3))
-        for s in range(S):
-            par = body.parent[s]
-            if par < 0:
-                pos[:, s] = 0.0
-            else:
-                pos[:, s] = pos[:, par] + rot[:, par] @ body.offset[s]
-        return rot, pos
+        return rot, chain_origins(body, rot, np.zeros((m, 3)))
 
     def _invert_step_count(self, target, t0):
         """Times at which the step count reaches ``target`` (Newton, monotone function)."""

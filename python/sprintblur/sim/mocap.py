@@ -32,7 +32,7 @@ import numpy as np
 
 from ..io.bvh import MotionClip, read_bvh
 from .body import SEGMENT_INDEX, SEGMENTS
-from .kinematics import SprintKinematics, _partial_rotation, _rot_z
+from .kinematics import SprintKinematics, _partial_rotation, _rot_z, chain_origins
 
 CADENCES = ("sprint", "file")
 CONTACT_M = 0.02
@@ -70,22 +70,6 @@ def _find(clip: MotionClip, names, what):
             return clip.names.index(n)
     raise ValueError(f"{clip.path or 'the motion'}: no joint for the {what.replace('_', ' ')} "
                      f"(looked for {', '.join(names)})")
-
-
-def _turn(u, d):
-    """The smallest rotation taking unit vector u onto unit vector d."""
-    u, d = u / np.linalg.norm(u), d / np.linalg.norm(d)
-    axis = np.cross(u, d)
-    s, c = np.linalg.norm(axis), float(u @ d)
-    if s < 1e-12:
-        if c > 0:
-            return np.eye(3)
-        p = np.cross(u, np.eye(3)[np.argmin(np.abs(u))])     # half a turn about a perpendicular
-        p /= np.linalg.norm(p)
-        return 2.0 * np.outer(p, p) - np.eye(3)
-    k = axis / s
-    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    return np.eye(3) + s * K + (1 - c) * K @ K
 
 
 def _stride_lag(rel, frame_time):
@@ -141,7 +125,7 @@ class MocapKinematics(SprintKinematics):
             if name in _ARMS and bone[s] >= 0:
                 d = _C @ (ref_pos[0, bone[s]] - ref_pos[0, drive[s]])
                 u = body.joint_rest[SEGMENT_INDEX[_child_of(name)]] - body.joint_rest[s]
-                turn[s] = _turn(u, d)
+                turn[s] = _turns(u[None], d[None])[0]
         for name, other in _SAME_TURN_AS.items():
             turn[SEGMENT_INDEX[name]] = turn[SEGMENT_INDEX[other]]
         self._turn = turn
@@ -213,13 +197,7 @@ class MocapKinematics(SprintKinematics):
         rot = r0 @ _partial_rotation(np.swapaxes(r0, -1, -2) @ r1, w[:, None])
         height = (1 - w) * self._height[i0] + w * self._height[i1] + self._ground
         lateral = (1 - w) * self._lateral[i0] + w * self._lateral[i1]
-        pos = np.empty(rot.shape[:2] + (3,))
-        body = self.body
-        pos[:, 0] = np.stack([np.zeros_like(height), lateral, height], axis=1)
-        for s in range(1, len(SEGMENTS)):
-            par = body.parent[s]
-            pos[:, s] = pos[:, par] + rot[:, par] @ body.offset[s]
-        return rot, pos
+        return rot, chain_origins(self.body, rot, np.stack([np.zeros_like(height), lateral, height], axis=1))
 
     def _sole_heights(self, rot, pos):
         """(M, 2): the lowest sole point's height of the left and right foot."""
@@ -421,7 +399,8 @@ class MocapKinematics(SprintKinematics):
 
 
 def _turns(u, d):
-    """The smallest rotations (M, 3, 3) taking vectors u (M, 3) onto d (M, 3) (nearly parallel ones)."""
+    """The smallest rotations (M, 3, 3) taking vectors u (M, 3) onto d (M, 3); opposite ones are
+    half a turn about an axis perpendicular to u."""
     u = u / np.linalg.norm(u, axis=1, keepdims=True)
     d = d / np.linalg.norm(d, axis=1, keepdims=True)
     axis = np.cross(u, d)
@@ -431,7 +410,13 @@ def _turns(u, d):
     K = np.zeros(u.shape + (3,))
     K[:, 0, 1], K[:, 0, 2], K[:, 1, 0] = -k[:, 2], k[:, 1], k[:, 2]
     K[:, 1, 2], K[:, 2, 0], K[:, 2, 1] = -k[:, 0], -k[:, 1], k[:, 0]
-    return np.eye(3) + s[:, None, None] * K + (1.0 - c)[:, None, None] * (K @ K)
+    out = np.eye(3) + s[:, None, None] * K + (1.0 - c)[:, None, None] * (K @ K)
+    flip = (s < 1e-12) & (c < 0)
+    if flip.any():
+        p = np.cross(u[flip], np.eye(3)[np.argmin(np.abs(u[flip]), axis=1)])
+        p /= np.linalg.norm(p, axis=1, keepdims=True)
+        out[flip] = 2.0 * np.einsum("mi,mj->mij", p, p) - np.eye(3)
+    return out
 
 
 def _stance_phases(sole, n, gap):
