@@ -104,6 +104,26 @@ def _deskewed(w, idx, then_proposed: bool):
     return _output([out[i] for i in idx], [np.flatnonzero(w.masks[i]) for i in idx], w, idx, *params, timings)
 
 
+def _skeletal(w, idx):
+    """Every point carried to its frame's reference time by its segment of the skeleton fitted
+    to the window's points at their own times (``sprintblur.skeleton``)."""
+    from .skeleton.carry import carry
+    from .skeleton.tracker import fit_skeleton
+
+    t0 = time.perf_counter()
+    pts = [w.cleaned[i] for i in range(len(w.cleaned))]
+    tim = [t[m] for t, m in zip(w.times, w.masks)]
+    count = np.array([len(p) for p in pts])
+    frame = np.repeat(np.arange(len(pts)), count)
+    allp, allt = np.concatenate(pts), np.concatenate(tim)
+    fitted = fit_skeleton(allp, allt, frame=frame, t_ref=w.t_ref)[0]
+    moved = carry(fitted, allp, allt, w.t_ref[frame])
+    start = np.concatenate([[0], np.cumsum(count)])
+    out = [moved[start[i]:start[i + 1]] for i in idx]
+    return _output(out, [np.flatnonzero(w.masks[i]) for i in idx], w, idx,
+                   timings={"skeleton": time.perf_counter() - t0})
+
+
 @dataclass(frozen=True)
 class Method:
     name: str            # what the API and the CLI take
@@ -124,6 +144,8 @@ _ALL = (
            lambda w, idx: _corrected(w, idx, limited=True)),
     Method("deskew", "Deskew", "Deskew (per-point time)", ("split", "sor", "deskew"), True, False,
            lambda w, idx: _deskewed(w, idx, then_proposed=False)),
+    Method("skeleton", "Skeleton", "Skeleton deskew (per-point time, per segment)", ("split", "sor", "skeleton"), True,
+           False, _skeletal),
     Method("deskew+proposed", "Deskew + proposed", "Deskew + proposed",
            ("split", "sor", "deskew", "estimate_deskewed", "correct"), True, False,
            lambda w, idx: _deskewed(w, idx, then_proposed=True)),

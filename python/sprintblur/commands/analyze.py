@@ -26,12 +26,29 @@ def register(sub) -> None:
     p.add_argument("--temperature", type=float, default=20.0, metavar="C", help="air temperature (deg C)")
     p.add_argument("--pressure", type=float, default=1013.25, metavar="HPA", help="air pressure (hPa)")
     p.add_argument("--wind", type=float, default=0.0, metavar="M/S", help="wind speed, positive from behind")
+    p.add_argument("--no-skeleton", action="store_true",
+                   help="leave out the skeleton (joints, joint angles, stick figures; it costs ~0.1 s a frame)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
     p.set_defaults(func=run)
 
 
+def _write(args, analysis, skeleton) -> str:
+    """The profile and the skeleton's files, published together as one folder."""
+    import os
+
+    from ..io.atomic import output_folder
+    from ..skeleton.output import write_skeleton_files
+    from ..sprint.profile_output import write_profile_files
+
+    with output_folder(args.output, args.overwrite, [args.input], kind="sprint-profile") as tmp:
+        write_profile_files(tmp, analysis)
+        if skeleton is not None:
+            write_skeleton_files(tmp, skeleton, analysis.profile["steps"])
+    return os.fspath(args.output)
+
+
 def run(args) -> int:
-    from ..sprint import analyze_sprint, write_profile
+    from ..sprint import analyze_sprint
     from ..sprint.splits import parse_splits
     from .inputs import InputOptions
 
@@ -43,7 +60,13 @@ def run(args) -> int:
     a = analyze_sprint(rec, body_mass=args.body_mass, stature=args.stature, splits=splits,
                        temperature=args.temperature, pressure=args.pressure, wind=args.wind, mounting=opts.mount,
                        track_axes=opts.track_axes, extract=opts.extract, lane_box=opts.lane_box)
-    out = write_profile(args.output, a, overwrite=args.overwrite, protect=[args.input])
+    skeleton = None
+    if not args.no_skeleton:
+        from ..skeleton import track_skeleton
+
+        skeleton = track_skeleton(rec, stature=args.stature, mounting=opts.mount, track_axes=opts.track_axes,
+                                  extract=opts.extract, lane_box=opts.lane_box)
+    out = _write(args, a, skeleton)
     pr = a.profile
     for n in pr["notes"]:
         print(n)
@@ -59,5 +82,9 @@ def run(args) -> int:
               f"step length {pr['step_length']:.2f} m")
     for u in pr["unresolved"]:
         print(f"not resolved: {u}")
+    if skeleton is not None:
+        low = [n for n, c in zip(skeleton.joint_names, skeleton.confidence.mean(axis=0)) if c < 0.5]
+        print(f"skeleton: stature {skeleton.stature:.2f} m ({'given' if skeleton.stature_given else 'estimated'}), "
+              f"{len(skeleton.times)} frames" + (f"; low confidence: {', '.join(low)}" if low else ""))
     print(f"profile written to {out}/index.html")
     return 0

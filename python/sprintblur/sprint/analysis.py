@@ -29,7 +29,7 @@ class SprintAnalysis:
     notes: list = field(default_factory=list)
 
 
-def _runner_points(source, times, mounting, track_axes, extract, lane_box):
+def runner_points(source, times, mounting, track_axes, extract, lane_box):
     """(points in track axes, times, notes) of the runner from any accepted source."""
     notes = []
     if times is not None:
@@ -87,7 +87,7 @@ def analyze_sprint(source, times=None, *, body_mass=None, stature=None, splits=D
     dist = parse_splits(splits)
     if extract is None:
         extract = times is None
-    p, t, notes = _runner_points(source, times, mounting, track_axes, extract, lane_box)
+    p, t, notes = runner_points(source, times, mounting, track_axes, extract, lane_box)
     if len(p) == 0:
         raise ValueError("no runner points: nothing to analyse")
     span = float(t.max() - t.min()) if len(t) else 0.0

@@ -1,0 +1,116 @@
+"""The continuous-time fit: every joint function is a cubic B-spline over the whole recording,
+and every point is compared with the body posed at the point's own time. Iteratively
+reweighted Gauss-Newton (Cauchy weights) on the spline coefficients and the runner's sizes,
+each point re-assigned to its nearest segment between iterations, the coefficients' second
+differences penalised (the smoothness that carries a joint through frames where it is hidden)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.linalg import spsolve
+
+from .model import ANGLE_FUNCTIONS, FUNCTIONS, LIMB_SEGMENTS, PARAM_COUNT, RADIUS_KINDS, SIZE_NAMES, Shape, distances, jacobian, pose
+from .splines import Knots
+
+
+@dataclass
+class FitSettings:
+    knot_spacing: float = 0.025      # s
+    iterations: int = 10
+    points_per_frame: int = 400      # the fit's sample of each frame (every point is carried)
+    scale: float = 0.02              # m: Cauchy scale of the residuals
+    outlier: float = 0.15            # m: points further than this from every segment are left out
+    smooth_position: float = 30.0    # penalty on the pelvis coefficients' second differences (per m^2)
+    smooth_angle: float = 0.3        # ... on the angles' (per rad^2)
+    size_prior: float = 200.0        # pull of the sizes towards the anthropometric ones (per m^2)
+    lateral_prior: float = 200.0
+    radius_prior: float = 2000.0
+    damping: float = 1e-3
+
+
+@dataclass
+class Fit:
+    knots: Knots
+    coef: np.ndarray                 # (knots.count, len(FUNCTIONS))
+    shape: Shape
+    segment: np.ndarray              # (n,) index into model.SEGMENTS of each point, -1 left out
+    residual: np.ndarray             # (n,) signed distance to that segment's surface
+    history: list                    # robust cost per iteration
+
+    def values(self, t, derivative: bool = False):
+        return self.knots.evaluate(self.coef, t, derivative)
+
+    def pose(self, t):
+        return pose(self.shape, self.values(np.atleast_1d(t)))
+
+
+def _penalty(count: int, weights) -> sp.csr_matrix:
+    d = sp.diags([1.0, -2.0, 1.0], [0, 1, 2], shape=(count - 2, count))
+    dtd = (d.T @ d).tocsr()
+    return sp.block_diag([w * dtd for w in weights], format="csr")
+
+
+def assign(shape: Shape, ps, q, outlier: float):
+    dist = distances(shape, ps, q)
+    seg = np.argmin(np.abs(dist), axis=1)
+    far = np.abs(dist[np.arange(len(q)), seg]) > outlier
+    seg[far] = -1
+    return seg
+
+
+def fit(points, times, knots: Knots, coef0, shape: Shape, settings: FitSettings = FitSettings()) -> Fit:
+    q = np.asarray(points, dtype=np.float64)
+    t = np.asarray(times, dtype=np.float64)
+    coef = np.array(coef0, dtype=np.float64)
+    nf, nc = len(FUNCTIONS), knots.count
+    prior = shape.params()
+    sizes = prior.copy()
+    i0, basis = knots.basis(t)
+    smooth = [settings.smooth_position] * 3 + [settings.smooth_angle] * len(ANGLE_FUNCTIONS)
+    pen = _penalty(nc, smooth)
+    size_w = np.array([settings.size_prior] * len(SIZE_NAMES) + [settings.lateral_prior] * len(LIMB_SEGMENTS)
+                      + [settings.radius_prior] * len(RADIUS_KINDS) + [settings.size_prior])
+    history = []
+    seg = np.zeros(len(q), dtype=np.int64)
+    r = np.zeros(len(q))
+    cur = shape
+    for _ in range(settings.iterations):
+        cur = shape.with_params(sizes)
+        vals = knots.evaluate(coef, t)
+        ps = pose(cur, vals)
+        seg = assign(cur, ps, q, settings.outlier)
+        use = seg >= 0
+        qs, ss = q[use], seg[use]
+        sub = type(ps)({k: v[use] for k, v in ps.joint.items()}, ps.trunk_dir[use],
+                       {k: v[use] for k, v in ps.seg_start.items()}, {k: v[use] for k, v in ps.seg_end.items()})
+        r, g, gs = jacobian(cur, sub, vals[use], qs, ss)
+        w = 1.0 / (1.0 + (r / settings.scale) ** 2)
+        history.append(float(np.sum(np.log1p((r / settings.scale) ** 2))))
+        m = len(qs)
+        rows = np.repeat(np.arange(m), nf * 4)
+        cols = (np.arange(nf)[None, :, None] * nc + i0[use][:, None, None] + np.arange(4)[None, None, :]).reshape(-1)
+        vals_j = (g[:, :, None] * basis[use][:, None, :]).reshape(-1)
+        keep = vals_j != 0.0
+        jf = sp.csr_matrix((vals_j[keep], (rows[keep], cols[keep])), shape=(m, nf * nc))
+        jg = sp.csr_matrix(gs)
+        jac = sp.hstack([jf, jg], format="csr")
+        wj = jac.multiply(w[:, None]).tocsr()
+        a = (jac.T @ wj).tocsr()
+        rhs = wj.T @ r
+        x = np.concatenate([coef.T.reshape(-1), sizes])
+        reg = sp.block_diag([pen, sp.diags(size_w)], format="csr")
+        target = np.concatenate([np.zeros(nf * nc), prior])
+        a = a + reg
+        rhs = rhs + reg @ (x - target)
+        diag = a.diagonal()
+        a = a + sp.diags(settings.damping * diag + 1e-9)
+        step = spsolve(a.tocsc(), rhs)
+        x = x - step
+        coef = x[: nf * nc].reshape(nf, nc).T.copy()
+        sizes = x[nf * nc:]
+    cur = shape.with_params(sizes)
+    full_r = np.full(len(q), np.nan)
+    full_r[seg >= 0] = r
+    return Fit(knots, coef, cur, seg, full_r, history)
