@@ -1,13 +1,17 @@
 #!/usr/bin/env bash
 # Sets up everything sprintblur needs on a Debian machine: the system libraries (PCL, Eigen,
-# nanoflann, Catch2), then the package itself with `pip install .`, into the interpreter that
-# scripts/python_env.sh picks (a virtual environment: the active one, or the checkout's .venv).
+# nanoflann, Catch2; Chromium with the test extra), then the package itself with `pip install .`,
+# into the interpreter that scripts/python_env.sh picks (a virtual environment: the active one, or
+# the checkout's .venv).
 #   SPRINTBLUR_EXTRAS   pip extras to install (default: test,recognition)
 #   PYTHON              install into this interpreter instead
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
+extras=${SPRINTBLUR_EXTRAS:-test,recognition}
 debian_packages=(libpcl-dev libeigen3-dev libnanoflann-dev catch2 build-essential)
+# Headless Chromium opens the report's page in the tests (its 3-D view, driven by its controls).
+if [[ ",$extras," == *",test,"* ]]; then debian_packages+=(chromium); fi
 missing=()
 for p in "${debian_packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
@@ -30,6 +34,5 @@ if ! "$PYTHON" -c "import torch" 2>/dev/null; then
   echo "setup: pip install torch==2.13.0"
   "$PYTHON" -m pip install -q "torch==2.13.0"
 fi
-extras=${SPRINTBLUR_EXTRAS:-test,recognition}
 echo "setup: pip install .[${extras}]"
 "$PYTHON" -m pip install -q ".[${extras}]"

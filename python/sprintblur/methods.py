@@ -113,17 +113,18 @@ class Method:
     needs_times: bool    # needs per-point time (Frame objects with times)
     from_paper: bool     # one of the paper's three columns (original, previous, proposed) or its SOR
     apply: Callable      # (MethodInput, positions) -> MethodOutput
+    in_figures: bool = False  # a row of the report's side/rear/front views (Figs. 7-9 and beyond)
 
 
 _ALL = (
-    Method("none", "Original", "Original data", ("split",), False, True, _original),
+    Method("none", "Original", "Original data", ("split",), False, True, _original, in_figures=True),
     Method("sor", "SOR only", "SOR only", ("split", "sor"), False, True, _sor_only),
     Method("previous", "Previous [12]", "Previous method [12]", ("split", "sor", "estimate", "correct"), False, True,
-           lambda w, idx: _corrected(w, idx, limited=False)),
+           lambda w, idx: _corrected(w, idx, limited=False), in_figures=True),
     Method("proposed", "Proposed", "Proposed correction", ("split", "sor", "estimate", "correct"), False, True,
-           lambda w, idx: _corrected(w, idx, limited=True)),
+           lambda w, idx: _corrected(w, idx, limited=True), in_figures=True),
     Method("deskew", "Deskew", "Deskew (per-point time)", ("split", "sor", "deskew"), True, False,
-           lambda w, idx: _deskewed(w, idx, then_proposed=False)),
+           lambda w, idx: _deskewed(w, idx, then_proposed=False), in_figures=True),
     Method("deskew+proposed", "Deskew + proposed", "Deskew + proposed",
            ("split", "sor", "deskew", "estimate_deskewed", "correct"), True, False,
            lambda w, idx: _deskewed(w, idx, then_proposed=True)),
@@ -133,8 +134,9 @@ REGISTRY = {m.name: m for m in _ALL}
 METHODS = tuple(REGISTRY)                       # every method, in table order
 PAPER_METHODS = tuple(m.name for m in _ALL if m.from_paper)
 DESKEW_METHODS = tuple(m.name for m in _ALL if m.needs_times)
-# The three the paper's figures compare side by side (Figs. 7-9).
-FIGURE_METHODS = ("none", "previous", "proposed")
+# The rows of the report's views figure: the paper's three (Figs. 7-9) and the methods since
+# (a new method joins with in_figures=True).
+FIGURE_METHODS = tuple(m.name for m in _ALL if m.in_figures)
 
 
 def method(name: str) -> Method:

@@ -2,7 +2,9 @@
 
 * Fig. 2: displacement of the centroid per frame over time, with the fitted curve and r_t;
 * Fig. 3: the head vertex's y (left axis) and z (right axis) per frame;
-* Figs. 7-9: side, rear and front views of chosen frames, one row per method;
+* Figs. 7-9: side, rear and front views of chosen frames, one row per method of the figures
+  (``methods.FIGURE_METHODS``: the paper's three and deskew);
+* an interactive 3-D view of every frame and method (``report_viewer``);
 * Tables I-III when a recognition evaluation is given, and the parameters used.
 
 The report is built in a temporary folder beside the target and moved into place at the end
@@ -19,6 +21,7 @@ from typing import Mapping, Optional, Sequence
 import numpy as np
 
 from .methods import FIGURE_METHODS, REGISTRY
+from .report_viewer import ERROR_TRAP, viewer_section, write_viewer_files
 
 METHOD_TITLES = {m.name: m.title for m in REGISTRY.values()}
 
@@ -192,10 +195,11 @@ def write_report(out_dir, results: Mapping, show_frames: Optional[Sequence[int]]
                                                           "rms_residual": ref.curve.rms_residual},
                 "methods": {m: {"seconds_per_frame": r.seconds_per_frame()} for m, r in results.items()}}
         (tmp / "parameters.json").write_text(json.dumps(meta, indent=2, default=float))
+        write_viewer_files(tmp, results)
         parts = ["<!doctype html><html><head><meta charset='utf-8'><title>sprintblur report</title>",
-                 "<style>body{font-family:sans-serif;max-width:1000px;margin:auto}"
+                 ERROR_TRAP, "<style>body{font-family:sans-serif;max-width:1000px;margin:auto}"
                  "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:3px 8px}</style></head><body>",
-                 "<h1>sprintblur report</h1>"]
+                 "<h1>sprintblur report</h1>", viewer_section()]
         parts += [f"<p>{html.escape(s)}</p>" for s in notes]
         for title, rows in (tables or {}).items():
             parts.append(f"<h2>{html.escape(title)}</h2>{_table_html(rows)}")

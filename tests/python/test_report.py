@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 
 from sprintblur.io.atomic import MANIFEST
+from sprintblur.methods import FIGURE_METHODS, REGISTRY
 from sprintblur.pipeline import process_sequence
 from sprintblur.report import write_report
 from sprintblur.sim.synthetic import runner_stream
@@ -20,7 +21,8 @@ def test_report_files(tmp_path, results):
                        tables={"Table I": [{"method": "proposed", "accuracy": 0.5}]}, notes=["a note"])
     names = sorted(p.name for p in out.iterdir())
     assert names == sorted([MANIFEST, "fig2_displacement.png", "fig3_head.png", "fig3_head_thresholds.png", "index.html",
-                            "lidar40_blur_curve.png", "parameters.csv", "parameters.json", "views_frame_003.png", "views_frame_020.png"])
+                            "lidar40_blur_curve.png", "parameters.csv", "parameters.json", "view3d.js", "view3d_data.js",
+                            "views_frame_003.png", "views_frame_020.png"])
     for p in out.glob("*.png"):
         assert p.read_bytes()[:8] == PNG_MAGIC and p.stat().st_size > 5000
     page = (out / "index.html").read_text()
@@ -65,6 +67,12 @@ def test_report_never_replaces_a_folder_with_files_it_did_not_write(tmp_path, re
     assert (tmp_path / "empty" / "index.html").exists()
     with pytest.raises(ValueError, match="input"):
         write_report(tmp_path / "empty", results, overwrite=True, protect=[tmp_path / "empty" / "index.html"])
+
+
+def test_views_figure_rows_come_from_the_registry():
+    # the paper's three and deskew; a method added with in_figures=True gets its row too
+    assert FIGURE_METHODS == ("none", "previous", "proposed", "deskew")
+    assert all(REGISTRY[m].in_figures for m in FIGURE_METHODS)
 
 
 def test_report_bad_frames_leave_nothing(tmp_path, results):
