@@ -263,8 +263,10 @@ def test_profile_output(tmp_path, analysis):
     assert {"distance", "time"} <= set(pr["splits"][0])
     assert len(pr["velocity"]["t"]) == len(pr["velocity"]["v"]) > 50
     for f in ("profile.csv", "splits.csv", "velocity.csv", "steps.csv", "posture.csv", "index.html",
-              "velocity.png", "force_velocity.png", "steps.png", "posture.png"):
+              "velocity.png", "force_velocity.png", "step_metrics.png", "steps.png", "posture.png"):
         assert (tmp_path / "p" / f).stat().st_size > 0
+    page = (tmp_path / "p" / "index.html").read_text()
+    assert "step_metrics.png" in page and "Velocity, with the splits" in page
     with pytest.raises(FileExistsError):
         write_profile(out, analysis)
 
@@ -276,6 +278,29 @@ def test_no_empty_panel_without_a_body_mass(tmp_path, rec):
     page = (tmp_path / "p" / "index.html").read_text()
     assert not (tmp_path / "p" / "force_velocity.png").exists() and "force_velocity.png" not in page
     assert "fv: needs the body mass" in page and (tmp_path / "p" / "velocity.png").exists()
+
+
+def _with_profile(analysis, **changes):
+    import copy
+    import dataclasses
+
+    profile = copy.deepcopy(analysis.profile)
+    profile.update(changes)
+    return dataclasses.replace(analysis, profile=profile)
+
+
+def test_a_step_figure_the_data_cannot_give_is_left_out_and_listed(tmp_path, analysis):
+    no_contact_times = [dict(s, contact_time=None) for s in analysis.profile["steps"]]
+    write_profile(tmp_path / "p", _with_profile(analysis, steps=no_contact_times))
+    page = (tmp_path / "p" / "index.html").read_text()
+    assert (tmp_path / "p" / "step_metrics.png").exists()        # length, flight, frequency remain
+    unresolved = page.split("<h2>Not resolved</h2>")[1].split("</ul>")[0]
+    assert "contact time per step" in unresolved and "step length per step" not in unresolved
+
+    write_profile(tmp_path / "q", _with_profile(analysis, steps=[]))
+    page = (tmp_path / "q" / "index.html").read_text()
+    assert not (tmp_path / "q" / "step_metrics.png").exists() and not (tmp_path / "q" / "steps.png").exists()
+    assert "step_metrics.png" not in page and "per-step bars and foot contacts (no foot contact seen)" in page
 
 
 def test_posture_follows_the_lean(rec, analysis):

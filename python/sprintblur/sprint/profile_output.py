@@ -10,8 +10,7 @@ import os
 
 import numpy as np
 
-PLOTS = ("velocity.png", "force_velocity.png", "steps.png", "posture.png")
-
+from .profile_figures import write_figures
 
 def _clean(v):
     if isinstance(v, dict):
@@ -59,76 +58,7 @@ def _tables(folder, pr):
          zip(po["t"], po["lean_deg"], po["head_height"]))
 
 
-def _plots(folder, analysis):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    pr = analysis.profile
-    t0 = pr["time_origin"]
-    v = pr["velocity"]
-    fig, ax = plt.subplots(figsize=(7, 4))
-    tt = np.linspace(analysis.reference.t.min(), analysis.reference.t.max(), 400)
-    ax.plot(np.array(v["t"]), [np.nan if x is None else x for x in v["v"]], ".", ms=4, label="measured (body reference)")
-    ax.plot(tt - t0, analysis.fit.velocity(tt), "-", label=f"model: MSS {pr['mss']:.2f} m/s, tau {pr['tau']:.3f} s")
-    ax.axvline(pr["t_start"], color="0.6", ls=":", label=f"onset {pr['t_start']:.3f} s")
-    ax.set_xlabel("time since the recording's first point (s)")
-    ax.set_ylabel("velocity (m/s)")
-    ax.legend(loc="lower right")
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(os.path.join(folder, "velocity.png"), dpi=110)
-    plt.close(fig)
-
-    fv = pr["fv"]
-    if fv:            # without a body mass there is no profile: no panel (it is listed unresolved)
-        fig, ax = plt.subplots(figsize=(6, 4))
-        vv = np.linspace(0, fv["V0"], 50)
-        ax.plot(vv, fv["F0"] * (1 - vv / fv["V0"]), label=f"F0 {fv['F0']:.0f} N, V0 {fv['V0']:.2f} m/s, "
-                                                          f"Pmax {fv['Pmax']:.0f} W")
-        if "F0_opt" in fv:
-            ax.plot(vv, fv["F0_opt"] * (1 - vv / fv["V0_opt"]), "--",
-                    label=f"optimal for {fv['optimal_distance']:g} m ({fv['FV_imbalance']:.0f} %)")
-        ax.set_xlim(0, max(fv["V0"], fv.get("V0_opt", 0)) * 1.02)
-        ax.set_ylim(0, max(fv["F0"], fv.get("F0_opt", 0)) * 1.05)
-        ax.legend()
-        ax.set_xlabel("velocity (m/s)")
-        ax.set_ylabel("horizontal force (N)")
-        fig.tight_layout()
-        fig.savefig(os.path.join(folder, "force_velocity.png"), dpi=110)
-        plt.close(fig)
-
-    fig, ax = plt.subplots(figsize=(7, 4))
-    st = pr["steps"]
-    for foot, c in (("left", "tab:blue"), ("right", "tab:red"), (None, "0.5")):
-        s = [r for r in st if r["foot"] == foot]
-        if s:
-            ax.plot([r["touchdown"] for r in s], [r["x"] for r in s], "o", color=c,
-                    mfc=c, label=f"{foot or 'foot unknown'} foot")
-    ax.set_xlabel("touchdown (s)")
-    ax.set_ylabel("contact position x (m)")
-    ax.grid(alpha=0.3)
-    if st:
-        ax.legend()
-    fig.tight_layout()
-    fig.savefig(os.path.join(folder, "steps.png"), dpi=110)
-    plt.close(fig)
-
-    fig, ax = plt.subplots(figsize=(7, 4))
-    po = pr["posture"]
-    ax.plot(po["t"], po["lean_deg"], label="trunk lean (deg)")
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("trunk lean (deg forward)")
-    ax2 = ax.twinx()
-    ax2.plot(po["t"], po["head_height"], color="tab:green", label="head height (m)")
-    ax2.set_ylabel("head height (m)")
-    fig.tight_layout()
-    fig.savefig(os.path.join(folder, "posture.png"), dpi=110)
-    plt.close(fig)
-
-
-def _html(folder, pr):
+def _html(folder, pr, figures, left_out):
     def f(v, d=3):
         return "-" if v is None else (f"{v:.{d}f}" if isinstance(v, float) else html.escape(str(v)))
 
@@ -150,8 +80,9 @@ def _html(folder, pr):
                     f"<td>{f(s['step_length'], 2)}</td><td>{f(s['step_frequency'], 2)}</td>"
                     f"<td>{f(s['contact_time'])}</td><td>{f(s['flight_time'])}</td>"
                     f"<td>{'seen' if s['detected'] else 'inferred'}</td></tr>" for i, s in enumerate(pr["steps"]))
-    unresolved = "".join(f"<li>{html.escape(u)}</li>" for u in pr["unresolved"]) or "<li>none</li>"
-    imgs = "".join(f'<p><img src="{p}" alt="{p}"></p>' for p in PLOTS if p != "force_velocity.png" or pr["fv"])
+    unresolved = "".join(f"<li>{html.escape(u)}</li>" for u in list(pr["unresolved"]) + left_out) or "<li>none</li>"
+    imgs = "".join(f'<h2>{html.escape(g.title)}</h2><p><img src="{g.file}" alt="{html.escape(g.title)}" '
+                   f'style="max-width:100%"></p>' for g in figures)
     page = f"""<!DOCTYPE html><html><head><meta charset="utf-8"><title>Sprint profile</title>
 <style>body{{font-family:sans-serif;max-width:60em;margin:2em auto}}td,th{{padding:2px 10px;border-bottom:1px solid #ddd}}</style>
 </head><body><h1>Sprint profile</h1><table>{table}</table>
@@ -171,8 +102,8 @@ def write_profile_files(folder, analysis) -> None:
     with open(os.path.join(folder, "profile.json"), "w") as fh:
         json.dump(pr, fh, indent=1)
     _tables(folder, pr)
-    _plots(folder, analysis)
-    _html(folder, pr)
+    figures, left_out = write_figures(folder, analysis, pr)
+    _html(folder, pr, figures, left_out)
 
 
 def write_profile(out_dir, analysis, *, overwrite: bool = False, protect=()) -> str:
