@@ -109,3 +109,16 @@ def test_the_browser_check_sees_a_script_error(report, tmp_path):
     (broken / "index.html").write_text(page.replace("</body>", "<script>undefinedFunction();</script></body>"))
     got, console = _open_in_chromium((broken / "index.html").as_uri() + "#selftest", tmp_path / "profile")
     assert any("undefinedFunction" in e for e in got["errors"]) and any("undefinedFunction" in c for c in console)
+
+
+def test_frames_without_point_times_are_coloured_in_stream_order(results):
+    from sprintblur.pipeline import process_frames
+    from sprintblur.report_viewer import viewer_data
+
+    arrays = [np.asarray(f.points) for f in results["none"].input_frames]
+    plain = {"none": process_frames(arrays, results["none"].params.t_ref, method="none")}
+    data = viewer_data(plain)
+    phase = np.frombuffer(base64.b64decode(data["time_sets"][0]), np.uint8)
+    n0 = data["methods"][0]["counts"][0]
+    assert phase[0] == 0 and phase[n0 - 1] == 255 and np.all(np.diff(phase[:n0].astype(int)) >= 0)
+    assert data["shown"] == ["none"]

@@ -17,7 +17,7 @@
   var BACKGROUND = [20, 22, 26];
   var PANEL_HEIGHT = 440;
   var CAMERA_DISTANCE = 7.0;      // metres from the runner: a mild perspective
-  var METRES_IN_VIEW = 2.8;       // vertical extent shown at zoom 1
+  var METRES_IN_VIEW = 2.4;       // vertical extent shown at zoom 1
   var PRESETS = {side: [0, 0.12], rear: [-Math.PI / 2, 0.12], front: [Math.PI / 2, 0.12], top: [0, Math.PI / 2 - 1e-3]};
 
   function decode(b64, Type) {

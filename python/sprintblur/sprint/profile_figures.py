@@ -100,7 +100,7 @@ def _step_bars(folder, steps, left_out):
         return None
     plt = _pyplot()
     fig, axes = plt.subplots(len(have), 1, figsize=(8, 1.9 * len(have) + 0.6), sharex=True, squeeze=False)
-    number = np.arange(1, len(steps) + 1)
+    number = np.array([s.get("index", i) for i, s in enumerate(steps)])   # as in steps.csv
     feet = {s["foot"] for s in steps}
     for ax, (key, label, scale) in zip(axes[:, 0], have):
         for k, s in zip(number, steps):
@@ -113,7 +113,7 @@ def _step_bars(folder, steps, left_out):
         ax.grid(axis="y", alpha=0.3)
     _foot_legend(axes[0, 0], feet, any(not s.get("detected", True) for s in steps))
     axes[0, 0].set_ylim(top=axes[0, 0].get_ylim()[1] * 1.25)   # room for the legend
-    axes[-1, 0].set_xlabel("step (from the contact where it starts; length and frequency to the next contact)")
+    axes[-1, 0].set_xlabel("step, as in the steps table (its contact; length and frequency: to the next contact)")
     axes[-1, 0].set_xticks(number)
     _save(fig, folder, "step_metrics.png")
     return Figure("step_metrics.png", "Per step: length, contact and flight time, frequency (left and right)")
@@ -155,20 +155,23 @@ def write_figures(folder, analysis, pr):
     drawn, in page order, and a line for each left out."""
     figures, left_out = [Figure("velocity.png", "Velocity, with the splits")], []
     _velocity(folder, analysis, pr)
-    if pr["fv"]:
-        _force_velocity(folder, pr["fv"])
-        figures.append(Figure("force_velocity.png", "Force-velocity profile"))
-    else:
-        left_out.append("figure: force-velocity profile (needs the body mass)")
     steps = pr["steps"]
+    contacts = None
     if steps:
         bars = _step_bars(folder, steps, left_out)
         if bars:
             figures.append(bars)
         _contacts(folder, steps)
-        figures.append(Figure("steps.png", "Foot contacts: where and when"))
+        contacts = Figure("steps.png", "Foot contacts: where and when")
     else:
         left_out.append("figures: per-step bars and foot contacts (no foot contact seen)")
+    if pr["fv"]:
+        _force_velocity(folder, pr["fv"])
+        figures.append(Figure("force_velocity.png", "Force-velocity profile"))
+    else:
+        left_out.append("figure: force-velocity profile (needs the body mass)")
+    if contacts:
+        figures.append(contacts)
     po = pr["posture"]
     if po["t"] and any(v is not None for v in po["lean_deg"]):
         _posture(folder, po)

@@ -86,8 +86,8 @@ def _html(folder, pr, figures, left_out):
     page = f"""<!DOCTYPE html><html><head><meta charset="utf-8"><title>Sprint profile</title>
 <style>body{{font-family:sans-serif;max-width:60em;margin:2em auto}}td,th{{padding:2px 10px;border-bottom:1px solid #ddd}}</style>
 </head><body><h1>Sprint profile</h1><table>{table}</table>
-<h2>Splits (from the onset of motion)</h2><table><tr><th>distance (m)</th><th>time (s)</th><th></th></tr>{splits}</table>
 <h2>Not resolved</h2><ul>{unresolved}</ul>{imgs}
+<h2>Splits (from the onset of motion)</h2><table><tr><th>distance (m)</th><th>time (s)</th><th></th></tr>{splits}</table>
 <h2>Steps</h2><table><tr><th>#</th><th>foot</th><th>touchdown (s)</th><th>x (m)</th><th>length (m)</th>
 <th>frequency (Hz)</th><th>contact (s)</th><th>flight (s)</th><th></th></tr>{steps}</table>
 <p>Times in seconds since the recording's first point. Data: profile.json, profile.csv, splits.csv,
