@@ -14,6 +14,10 @@ def test_demo_runs_and_reports(capsys, tmp_path):
     for word in ("frames: 106", "proposed", "previous", "r_t", "precision"):
         assert word in out
     assert (out_dir / "index.html").exists()
+    page = (out_dir / "index.html").read_text()
+    assert "id='view3d'" in page and (out_dir / "view3d_data.js").stat().st_size > 1e6
+    for f in ("velocity.png", "step_metrics.png", "force_velocity.png"):   # the demo gives the mass
+        assert (out_dir / "sprint" / f).exists()
     # Running it again replaces its own earlier report; a foreign folder is left alone.
     assert main(["demo", "--out", str(out_dir), "--no-recognition"]) == 0
     other = tmp_path / "mine"

@@ -9,9 +9,10 @@ from ..config import METHODS
 def register(sub) -> None:
     p = sub.add_parser(
         "report", help="write the paper's figures for a recording (PNG images and an HTML page)",
-        description="Runs the chain with the original data, the previous method and the proposed "
-                    "correction, then writes Fig. 2 (displacement per frame and fitted curve), Fig. 3 "
-                    "(head y and z), side/rear/front views of chosen frames (Figs. 7-9) and the parameters.",
+        description="Runs the chain with every method, then writes an interactive 3-D view of every "
+                    "frame and method (opens offline from the folder), Fig. 2 (displacement per frame and "
+                    "fitted curve), Fig. 3 (head y and z), side/rear/front views of chosen frames (Figs. 7-9), "
+                    "the parameters and the sprint profile.",
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="examples:\n  sprintblur report sprint.lvx -o report/\n"
                "  sprintblur report sprint.lvx -o report/ --frames 10,50,90 --overwrite")
