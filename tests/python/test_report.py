@@ -70,8 +70,8 @@ def test_report_never_replaces_a_folder_with_files_it_did_not_write(tmp_path, re
 
 
 def test_views_figure_rows_come_from_the_registry():
-    # the paper's three and deskew; a method added with in_figures=True gets its row too
-    assert FIGURE_METHODS == ("none", "previous", "proposed", "deskew")
+    # the paper's three, deskew and the skeleton; a method added with in_figures=True gets its row too
+    assert FIGURE_METHODS == ("none", "previous", "proposed", "deskew", "skeleton")
     assert all(REGISTRY[m].in_figures for m in FIGURE_METHODS)
 
 

@@ -33,7 +33,7 @@ def _moments(contacts):
     out = []
     for c in pick:
         td, to = float(c["touchdown"]), float(c["toe_off"])
-        foot = "left" if int(c.get("foot", 0)) == 0 else "right"
+        foot = str(c.get("foot", ""))
         out += [(f"touchdown {td:.2f} s", td, foot), (f"mid-stance {0.5 * (td + to):.2f} s", 0.5 * (td + to), foot),
                 (f"toe-off {to:.2f} s", to, foot)]
     return out
