@@ -64,6 +64,20 @@ def _inside(a):
     return (np.abs(a) < _LIMIT).all(axis=1)
 
 
+class GroundPlane:
+    """The background before the scene is learnt: the ground, points below ``clearance`` (track
+    axes, whose z = 0 is the ground the mounting puts the sensor above). A runner in the blocks
+    hardly moves, so the occupancy of the first windows cannot tell it from the scene; the ground
+    can be told apart from the first packet, and in the lane it is what the learnt model removes
+    around the runner."""
+
+    def __init__(self, clearance: float):
+        self.clearance = float(clearance)
+
+    def mask(self, points_track, points_sensor) -> np.ndarray:
+        return np.asarray(points_track, np.float64)[:, 2] < self.clearance
+
+
 class BackgroundModel:
     """The static scene a stream's first seconds showed (``OccupancyLearner.model``); ``mask``
     says which points of a frame are background, in either grid."""

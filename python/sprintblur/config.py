@@ -122,7 +122,12 @@ class ChainConfig:
 @dataclass(frozen=True)
 class StreamConfig:
     """The streaming job's settings (``sprintblur.live``): the chain, the runner's extraction, the
-    mounting, the background period and windows, lateness, and the moving window of the chain."""
+    mounting, the background period and windows, lateness, and the moving window of the chain.
+
+    Until the background is learnt (``background_s``) the ground plane stands for it
+    (``ground_clearance``), so frames go out from the first one; ``None`` holds them until the
+    model exists. The first frames of a track go out once ``min_frames`` are in: windows shorter
+    than the sprint curve needs (4 frames, 3 displacements) take the median displacement."""
 
     method: str = "proposed"
     chain: ChainConfig = field(default_factory=lambda: ChainConfig(drop_sparse_frames=True))
@@ -134,7 +139,8 @@ class StreamConfig:
     background_angle_deg: float = 0.25
     lateness_s: float = 0.01
     window_frames: int = 10
-    min_frames: int = 4
+    min_frames: int = 2                   # a window this long lets its frames out (under 4: median displacement)
+    ground_clearance: Optional[float] = 0.05   # until the scene is learnt, below this is background (None: wait)
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -147,8 +153,10 @@ class StreamConfig:
             raise ValueError(f"lateness_s must be in [0, 1] s, got {self.lateness_s!r}")
         if not (2 <= self.min_frames <= self.window_frames):
             raise ValueError("need 2 <= min_frames <= window_frames")
-        if self.chain.curve == "sprint" and self.min_frames < 4:
-            raise ValueError("the sprint curve needs min_frames >= 4 (3 displacements)")
+        if self.ground_clearance is not None and not (
+                isinstance(self.ground_clearance, (int, float)) and math.isfinite(self.ground_clearance)
+                and abs(self.ground_clearance) <= 10):
+            raise ValueError(f"ground_clearance must be None or a height within 10 m, got {self.ground_clearance!r}")
 
 
 @dataclass

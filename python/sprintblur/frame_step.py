@@ -20,6 +20,8 @@ from .frames import Frame
 from .methods import method as method_entry
 from .pipeline import FrameParameters, process_methods, sor_min_points
 
+SPRINT_MIN_FRAMES = 4      # 3 displacements: a shorter window is no failed fit, only too short for one
+
 
 @dataclass
 class CorrectedFrame:
@@ -66,8 +68,8 @@ class FrameStep:
 
     ``background``: a ``background.BackgroundModel`` (set before the first frame, where
     ``extract``); ``reset()`` starts the runner's track again (a sensor restart). Counts:
-    ``without_runner`` (frames where none was found), ``fallbacks`` (windows the curve could not be
-    fitted to)."""
+    ``without_runner`` (frames where none was found), ``fallbacks`` (windows of at least
+    ``SPRINT_MIN_FRAMES`` the curve could not be fitted to)."""
 
     def __init__(self, method, chain, extraction_config, *, extract=True, window_frames=10, min_frames=4):
         self.entry = method_entry(method)
@@ -131,7 +133,7 @@ class FrameStep:
         est = res.estimate
         if est.curve is None or est.curve.form == "sprint":     # the next window starts from these
             self._curve_start = est.curve and [est.curve.params[k] for k in ("v_max", "tau", "t_start")]
-        self.fallbacks += est.curve is None
+        self.fallbacks += est.curve is None and n >= SPRINT_MIN_FRAMES
         cen, p = est.centroids, res.params
         out = []
         for j, ((fr, keep, tag, held), i) in enumerate(zip(self._pending, idx)):

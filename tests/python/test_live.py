@@ -391,3 +391,42 @@ def test_the_allowed_hosts_are_checked():
     assert SourceFilter(()).accepts("1.2.3.4")
     with pytest.raises(ValueError, match="not an IP address"):
         SourceFilter(("sensor.local",))
+
+
+def _job_over(pk, cfg, until_s):
+    """The streaming job fed the packets of the first ``until_s`` seconds, not finished; each frame
+    with the stream time (s from the first packet) of the packet block that let it out."""
+    job, out_at, state = StreamJob(cfg, clock=lambda: 0.0), [], {}
+    job.on_frame = lambda f: out_at.append((f.index, state["t"]))
+    t0 = pk[0][1]
+    for i in range(0, len(pk), 25):
+        block = [P.parse_data_packet(raw) for raw, ns in pk[i:i + 25] if ns - t0 < until_s * 1e9]
+        if not block:
+            break
+        state["t"] = (block[-1].timestamp_ns - t0) * 1e-9
+        job.add_packets(block, lambda dt: P.interval_for(dt, None), [0.0] * len(block))
+    return job, out_at
+
+
+def test_frames_go_out_from_the_first_before_the_background_is_learnt(packets):
+    _, pk = packets
+    job, out_at = _job_over(pk, StreamConfig(), 0.5)
+    assert job.background is None                     # still learning at 0.5 s
+    # The runner is in every frame from the start: frame k is out within a frame or two of its end
+    # (the first waits for a second frame to give a displacement).
+    assert [k for k, _ in out_at] == list(range(len(out_at))) and len(out_at) >= 7
+    assert all(t <= 0.05 * (k + 1) + 0.05 + 0.03 for k, t in out_at)
+    assert all(np.isfinite(f.points).all() and f.n_raw > 1000 for f in job.frames)
+    # Held until the model exists, the same frames come out only at background_s.
+    held_job, held_at = _job_over(pk, StreamConfig(ground_clearance=None), 0.5)
+    assert held_at == [] and held_job.background is None
+
+
+def test_ground_plane_before_the_scene_is_learnt():
+    from sprintblur.background import GroundPlane
+
+    pts = np.array([[1.0, 0.0, -0.2], [1.0, 0.0, 0.04], [1.0, 0.0, 0.06], [1.0, 0.0, 1.5]])
+    assert GroundPlane(0.05).mask(pts, pts).tolist() == [True, True, False, False]
+    for bad in (float("nan"), float("inf"), 11.0, "0.05"):
+        with pytest.raises(ValueError, match="ground_clearance"):
+            StreamConfig(ground_clearance=bad)

@@ -47,7 +47,7 @@ def stream_config(args):
     return StreamConfig(method=args.method, chain=opts.chain.replace(drop_sparse_frames=True),
                         extraction=opts.extraction() or ExtractionConfig(), mount=opts.mount or Mounting(),
                         background_s=args.background_s, window_frames=args.window_frames,
-                        min_frames=min(4, args.window_frames))
+                        min_frames=min(StreamConfig.min_frames, args.window_frames))
 
 
 def register(sub) -> None:

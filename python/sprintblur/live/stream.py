@@ -8,7 +8,9 @@ Frame k of a segment holds the points with ``origin + k * 50 ms <= t < origin + 
 ``lateness`` past its end has arrived; a packet for a closed frame is counted late and left out. A
 timestamp 1 s back or 5 s ahead starts a new segment (a sensor restart): open frames close, the
 runner's track starts again. The background is learnt over the first ``background_s`` seconds
-(``sprintblur.background``); the frames of that period are held until it exists.
+(``sprintblur.background``); until it exists the ground plane stands for it
+(``StreamConfig.ground_clearance``), so a frame goes out as it closes from the first one (with
+``ground_clearance=None`` the frames of that period are held until the model exists).
 """
 from __future__ import annotations
 
@@ -18,7 +20,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from ..background import BackgroundModel, OccupancyLearner
+from ..background import BackgroundModel, GroundPlane, OccupancyLearner
 from ..config import StreamConfig
 from ..frame_step import CorrectedFrame, FrameStep, frame_table
 from ..io import livox_points as lp
@@ -44,7 +46,9 @@ class StreamJob:
         self.process_seconds = 0.0
         self.step = FrameStep(c.method, c.chain, c.extraction, extract=c.extract, window_frames=c.window_frames,
                               min_frames=c.min_frames)
-        self.background: Optional[BackgroundModel] = None
+        self.background: Optional[BackgroundModel] = None     # the learnt model, once it exists
+        if c.ground_clearance is not None:
+            self.step.background = GroundPlane(c.ground_clearance)
         self._learner = OccupancyLearner(c.extraction.voxel_size, c.background_window, c.extraction.static_fraction,
                                          c.background_angle_deg)
         self._held: list = []            # closed frames waiting for the background model
@@ -159,7 +163,7 @@ class StreamJob:
         t_start = (self._frame_end_ns(k) - self.frame_ns - self._t0_ns) * 1e-9
         frame = (k, t_start, np.concatenate(pts_l), np.concatenate(t_l), np.concatenate(sensor_l), end_wall,
                  self.segments)
-        if self.background is None:
+        if self.step.background is None and self.cfg.extract:
             self._held.append(frame)
         else:
             self._process(frame, held=False)
