@@ -41,10 +41,15 @@ class CorrectedFrame:
     latency_s: float = float("nan")
     held: bool = False           # waited for the background model or the first window
     at_end: bool = False         # closed when the stream ended (no later packet showed it complete)
+    n_out: int = -1              # corrected points (from ``points``; kept when they are let go)
 
-    @property
-    def n_out(self) -> int:
-        return int(self.points.shape[0])
+    def __post_init__(self):
+        if self.n_out < 0:
+            self.n_out = int(self.points.shape[0])
+
+    def release_points(self) -> None:
+        """Let the points go (written elsewhere), the per-frame figures kept."""
+        self.points = np.empty((0, 3), self.points.dtype)    # not a view: that would keep them
 
     def __array__(self, dtype=None, copy=None):
         """The corrected points (so ``io.writers.write_frames`` takes it as a frame)."""

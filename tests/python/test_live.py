@@ -430,3 +430,28 @@ def test_ground_plane_before_the_scene_is_learnt():
     for bad in (float("nan"), float("inf"), 11.0, "0.05"):
         with pytest.raises(ValueError, match="ground_clearance"):
             StreamConfig(ground_clearance=bad)
+
+
+def test_packet_counts_of_a_long_stream_keep_a_bounded_set():
+    from sprintblur.livox_sdk.packet_stats import PacketStats
+
+    stats = PacketStats(4167, 2)
+    period = P.packet_period_ns(2, 4167)
+
+    def packet(i):
+        return P.DataPacket(5, 1, 1, 0, 0, 2, 10**9 + i * period, b"")
+
+    missing = [i for i in range(100_000) if i % 997 == 5]
+    late = set(missing[::2])                     # these come 3 packets later, the others never
+    dups = 0
+    for i in range(100_000):                     # 40 s of a Tele-15
+        if i % 997 != 5:
+            assert stats.add(packet(i))
+        if i - 3 in late:
+            assert stats.add(packet(i - 3))
+        if i % 101 == 0 and i > 2000 and (i - 2000) % 997 != 5:   # a duplicate from 0.8 s back, one of the newest
+            assert not stats.add(packet(i - 2000)) and not stats.add(packet(i - (i % 997 == 5)))
+            dups += 2
+    assert stats.lost == len(missing) - len(late)
+    assert stats.reordered == len(late) and stats.duplicates == dups
+    assert len(next(iter(stats._streams.values()))["seen"]) < 20_000    # not every timestamp kept

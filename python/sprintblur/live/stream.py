@@ -32,13 +32,15 @@ StreamFrame = CorrectedFrame      # what the job emits (the name it had)
 
 class StreamJob:
     """Feed packets with ``add_packets``, then ``finish``; ``on_frame(CorrectedFrame)`` is called
-    for each frame as it completes. Counts: ``late`` (packets for frames already closed),
+    for each frame as it completes (``keep_points=False``: only the frames' figures stay in
+    ``frames`` after that, so a long session's memory does not grow with its frames). Counts: ``late`` (packets for frames already closed),
     ``segments`` (sensor restarts + 1), ``frames_closed``; ``step`` counts the rest."""
 
     def __init__(self, config: Optional[StreamConfig] = None, on_frame: Optional[Callable] = None,
-                 clock=time.monotonic):
+                 clock=time.monotonic, keep_points: bool = True):
         self.cfg = c = config or StreamConfig()
         self.on_frame, self.clock = on_frame, clock
+        self.keep_points = keep_points    # False: a frame's points go once on_frame has had them
         self.frame_ns = int(round(c.chain.frame_duration * 1e9))
         self.late_ns = int(round(c.lateness_s * 1e9))
         self.frames: list[StreamFrame] = []
@@ -190,6 +192,8 @@ class StreamJob:
             self.frames.append(f)
             if self.on_frame is not None:
                 self.on_frame(f)
+            if not self.keep_points:
+                f.release_points()
 
     def parameters(self) -> dict:
         """Per-frame columns of the frames emitted (as ``FrameParameters.as_table``)."""

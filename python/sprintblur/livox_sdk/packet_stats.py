@@ -9,6 +9,7 @@ from . import protocol as P
 # A timestamp this far back or ahead of the newest is a sensor that stopped and restarted.
 RESTART_BACK_NS = 1_000_000_000
 RESTART_GAP_NS = 5_000_000_000
+_PRUNE_MIN = 8192          # timestamps a stream keeps before the old ones are let go
 
 
 class PacketStats:
@@ -42,7 +43,7 @@ class PacketStats:
             self.restarts += 1
             seg = None
         if seg is None:
-            seg = self._streams[key] = {"min": ts, "max": ts, "seen": set(),
+            seg = self._streams[key] = {"min": ts, "max": ts, "seen": set(), "count": 0, "prune_at": _PRUNE_MIN,
                                         "period": P.packet_period_ns(pk.data_type, self.interval(pk.data_type))}
         if ts in seg["seen"]:
             self.duplicates += 1
@@ -50,7 +51,15 @@ class PacketStats:
         if ts < seg["max"]:
             self.reordered += 1
         seg["seen"].add(ts)
+        seg["count"] += 1
         seg["min"], seg["max"] = min(seg["min"], ts), max(seg["max"], ts)
+        if len(seg["seen"]) > seg["prune_at"]:
+            # A packet over 1 s older than the newest starts a segment of its own before it is looked
+            # up here: older timestamps can never be a duplicate again, and are let go (else the set
+            # grows by a Tele-15's 2,500 packets every second of the session).
+            cut = seg["max"] - RESTART_BACK_NS
+            seg["seen"] = {t for t in seg["seen"] if t >= cut}
+            seg["prune_at"] = max(_PRUNE_MIN, 2 * len(seg["seen"]))
         self.packets += 1
         _, n = P.lp.record_layout(pk.data_type)
         self.points += n * P.lp.RETURNS[pk.data_type]
@@ -59,7 +68,7 @@ class PacketStats:
     @staticmethod
     def _lost(seg) -> int:
         expected = int(round((seg["max"] - seg["min"]) / seg["period"])) + 1
-        return max(expected - len(seg["seen"]), 0)
+        return max(expected - seg["count"], 0)
 
     @property
     def lost(self) -> int:
