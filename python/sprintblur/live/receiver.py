@@ -47,18 +47,22 @@ class LiveSession:
         self.stop = threading.Event()
         self.last_packet = self.sensor_info = None
         self.write_errors = 0
+        self.socket_buffer = None        # bytes the kernel holds for the socket (as it reports them)
 
     def _receive(self, sock, writer):
         sock.settimeout(0.1)
+        buf = bytearray(65536)          # one buffer: a datagram from another host costs no allocation
+        view = memoryview(buf)
         while not self.stop.is_set():
             try:
-                data, (host, _port) = sock.recvfrom(65536)[:2]
+                n, (host, _port) = sock.recvfrom_into(buf)[:2]
             except socket.timeout:
                 continue
             except OSError:
                 break
             if not self.sources.accepts(host):
                 continue
+            data = bytes(view[:n])
             wall = time.monotonic()
             try:
                 pk = P.parse_data_packet(data)
@@ -87,12 +91,12 @@ class LiveSession:
         opt = self.opt
         os.makedirs(os.path.join(self.out, FRAMES_DIR), exist_ok=True)
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 8 << 20)
+        self.socket_buffer = _enlarge_receive_buffer(sock)
         sock.bind(tuple(opt.listen))
         client = None
         writer = LvxStreamWriter(os.path.join(self.out, RECORDING_NAME), opt.device,
                                  int(round(self.cfg.chain.frame_duration * 1e3)))
-        job = StreamJob(self.cfg, on_frame=self._write_frame)
+        job = StreamJob(self.cfg, on_frame=self._write_frame, keep_points=False)   # the files hold them
         rx = threading.Thread(target=self._receive, args=(sock, writer), name="live-receive", daemon=True)
         t_start, cpu0 = time.monotonic(), time.process_time()
         try:
@@ -176,7 +180,7 @@ class LiveSession:
             "top_speed_m_s": float(max(speeds)) if speeds else None, "method": self.cfg.method,
             "seconds": elapsed, "cpu_seconds": cpu, "cpu_share": cpu / max(elapsed, 1e-9),
             "process_cpu_seconds": job.process_seconds, "chain_fallbacks": job.step.fallbacks,
-            "recording": os.path.basename(recording), "frames_dir": FRAMES_DIR,
+            "socket_buffer_bytes": self.socket_buffer, "recording": os.path.basename(recording), "frames_dir": FRAMES_DIR,
             "sensor": None if self.opt.sensor is None else {
                 "ip": self.opt.sensor, "discovered": self.sensor_info, "heartbeats": client.heartbeats if client else 0,
                 "heartbeat_acks": client.heartbeat_acks if client else 0},
@@ -184,6 +188,26 @@ class LiveSession:
         with atomic_open(os.path.join(self.out, "summary.json"), "w", encoding="utf-8") as f:
             json.dump(summary, f, indent=1)
         return summary
+
+
+# Linux's option number (Python's socket module does not name it).
+SO_RCVBUFFORCE = getattr(socket, "SO_RCVBUFFORCE", 33 if sys.platform.startswith("linux") else None)
+
+
+def _enlarge_receive_buffer(sock, wanted=64 << 20) -> int:
+    """The socket's receive buffer as large as allowed: what the kernel holds while the job or the
+    machine stalls the receiving thread, and where a flood from other hosts waits to be rejected
+    (64 MB: about half a second of 50,000 datagrams a second). Beyond ``net.core.rmem_max`` only
+    with CAP_NET_ADMIN (SO_RCVBUFFORCE); else the most rmem_max gives."""
+    for option in (SO_RCVBUFFORCE, socket.SO_RCVBUF):
+        if option is None:
+            continue
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, option, wanted // 2)   # the kernel doubles it
+            break
+        except OSError:
+            continue
+    return sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
 
 
 def _pct(values, q):
