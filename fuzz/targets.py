@@ -38,6 +38,33 @@ FAMILIES = {
 MAX_DATAGRAMS = 4000                       # per input: a few frames of a Tele-15
 
 
+def _parse_constant_yaml_once():
+    """The rosbag2 target fuzzes the .db3 under the seed's metadata.yaml, which never changes; rosbags
+    parses that YAML (and the QoS profiles in it) with ruamel at every open, 5-7 ms, most of an
+    input's time. Here a text parsed once is handed out again (a deep copy: the reader's own)."""
+    import copy
+
+    from rosbags.rosbag2 import metadata, reader
+
+    base, parsed = reader.YAML, {}
+
+    class ParsedOnce:
+        def __init__(self, *args, **kwargs):
+            self._yaml = base(*args, **kwargs)
+
+        def load(self, text):
+            if not isinstance(text, str) or len(parsed) > 64:
+                return self._yaml.load(text)
+            if text not in parsed:
+                parsed[text] = self._yaml.load(text)
+            return copy.deepcopy(parsed[text])
+
+        def __getattr__(self, name):
+            return getattr(self._yaml, name)
+
+    reader.YAML = metadata.YAML = ParsedOnce
+
+
 class Target:
     def __init__(self, family: str, *, ros2_metadata: bytes | None = None):
         if family not in FAMILIES:
@@ -60,6 +87,8 @@ class Target:
             with open(os.path.join(self.dir, "bag", "metadata.yaml"), "wb") as f:
                 f.write(ros2_metadata)
         self.read_path = os.path.dirname(self.path) if family == "rosbag2" else self.path
+        if family == "rosbag2":
+            _parse_constant_yaml_once()
         from sprintblur.io.read import iter_chunks, read
         self._read, self._iter = read, iter_chunks
 

@@ -75,6 +75,49 @@ def typestore(ros2: bool):
     return store
 
 
+_STORES_KEPT = 16          # typestores kept, one a set of message definitions
+
+
+@functools.lru_cache(maxsize=1)
+def _reader_class():
+    """rosbags' AnyReader with its typestore built once for each set of message definitions.
+
+    The store AnyReader builds on opening a bag is a function of the bag's connections alone (their
+    types, definitions and digests) and of the default store; building it (parsing the definitions,
+    registering the types, checking the digests, then generating the deserializers at the first
+    message) costs 10-20 ms, more than reading a small bag. Bags of one recorder share their
+    definitions, so the store of the last few sets is kept and handed to the next bag with the same."""
+    from collections import OrderedDict
+    from contextlib import ExitStack
+
+    from rosbags.highlevel import AnyReader
+
+    stores: OrderedDict = OrderedDict()
+
+    class CachedStoreReader(AnyReader):
+        def _open(self):
+            for reader in self.readers:
+                self.stack.enter_context(reader)
+            connections = [c for r in self.readers for c in r.connections]
+            key = (self.is2, id(self.default_typestore),
+                   tuple((c.msgtype, c.msgdef.format, c.msgdef.data, c.digest) for c in connections))
+            store = stores.get(key)
+            if store is None:
+                # Not seen: the base class builds it, from the bag opened afresh (it opens the
+                # readers itself); kept only once it passed the base class's checks.
+                self.stack.close()
+                self.stack = ExitStack()
+                super()._open()
+                stores[key] = self.typestore
+                while len(stores) > _STORES_KEPT:
+                    stores.popitem(last=False)
+                return
+            stores.move_to_end(key)
+            self.connections, self.typestore = connections, store
+
+    return CachedStoreReader
+
+
 def _bag_errors():
     """What rosbags (and the storage, YAML and decompression libraries under it) raise on a damaged
     bag; translated into ValueError around the calls into rosbags only."""
@@ -239,7 +282,7 @@ def _cloud2(msg, time_field, path):
 def _open(path):
     """An AnyReader on the bag (a ROS 1 bag must end in .bag for rosbags: link it if not)."""
     try:
-        from rosbags.highlevel import AnyReader
+        reader_class = _reader_class()
     except ImportError:
         raise ValueError(f"{path}: reading ROS bags needs rosbags (Python >= 3.10): pip install rosbags") from None
 
@@ -259,7 +302,7 @@ def _open(path):
         link = Path(tmp.name) / (p.name + ".bag")
         os.symlink(p.resolve(), link)
         p = link
-    reader = AnyReader([p], default_typestore=typestore(ros2=not ros1))
+    reader = reader_class([p], default_typestore=typestore(ros2=not ros1))
     return reader, tmp
 
 
