@@ -212,3 +212,24 @@ def test_pointcloud2_rows_padding_and_big_endian():
         row_step=row, data=data.reshape(-1)[:-10], is_dense=True)
     with pytest.raises(ValueError, match="row_step x height"):
         rb._cloud2(short, None, "mem")
+
+
+@pytest.mark.parametrize("ros2", [False, True])
+def test_bags_with_the_same_definitions_share_one_typestore(tmp_path, ros2):
+    rng = np.random.default_rng(9)
+    store = _store(ros2)
+    clouds = [_cloud2(store, k, 5, rng) for k in range(2)]
+    paths = []
+    for name, extra in (("a", {}), ("b", {}), ("c", {"/s": ("std_msgs/msg/String",
+                                                             [store.types["std_msgs/msg/String"](data="x")])})):
+        paths.append(tmp_path / (name if ros2 else f"{name}.bag"))
+        _write(paths[-1], ros2, {"/points": (rb.POINTCLOUD2, [c[0] for c in clouds]), **extra})
+    stores = []
+    for p in paths:
+        reader, tmp = rb._open(p)
+        with reader:
+            stores.append(reader.typestore)
+            assert {c.topic for c in reader.connections} == ({"/points", "/s"} if p.stem == "c" else {"/points"})
+        want = np.concatenate([np.stack([c[2][a] for a in "xyz"], axis=1) for c in clouds]).astype(np.float64)
+        np.testing.assert_array_equal(read(p).points, want)
+    assert stores[0] is stores[1] and stores[2] is not stores[0]      # other connections: a store of their own
