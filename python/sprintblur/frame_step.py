@@ -20,6 +20,8 @@ from .frames import Frame
 from .methods import method as method_entry
 from .pipeline import FrameParameters, process_methods, sor_min_points
 
+SPRINT_MIN_FRAMES = 4      # 3 displacements: a shorter window is no failed fit, only too short for one
+
 
 @dataclass
 class CorrectedFrame:
@@ -39,10 +41,15 @@ class CorrectedFrame:
     latency_s: float = float("nan")
     held: bool = False           # waited for the background model or the first window
     at_end: bool = False         # closed when the stream ended (no later packet showed it complete)
+    n_out: int = -1              # corrected points (from ``points``; kept when they are let go)
 
-    @property
-    def n_out(self) -> int:
-        return int(self.points.shape[0])
+    def __post_init__(self):
+        if self.n_out < 0:
+            self.n_out = int(self.points.shape[0])
+
+    def release_points(self) -> None:
+        """Let the points go (written elsewhere), the per-frame figures kept."""
+        self.points = np.empty((0, 3), self.points.dtype)    # not a view: that would keep them
 
     def __array__(self, dtype=None, copy=None):
         """The corrected points (so ``io.writers.write_frames`` takes it as a frame)."""
@@ -66,8 +73,8 @@ class FrameStep:
 
     ``background``: a ``background.BackgroundModel`` (set before the first frame, where
     ``extract``); ``reset()`` starts the runner's track again (a sensor restart). Counts:
-    ``without_runner`` (frames where none was found), ``fallbacks`` (windows the curve could not be
-    fitted to)."""
+    ``without_runner`` (frames where none was found), ``fallbacks`` (windows of at least
+    ``SPRINT_MIN_FRAMES`` the curve could not be fitted to)."""
 
     def __init__(self, method, chain, extraction_config, *, extract=True, window_frames=10, min_frames=4):
         self.entry = method_entry(method)
@@ -131,7 +138,7 @@ class FrameStep:
         est = res.estimate
         if est.curve is None or est.curve.form == "sprint":     # the next window starts from these
             self._curve_start = est.curve and [est.curve.params[k] for k in ("v_max", "tau", "t_start")]
-        self.fallbacks += est.curve is None
+        self.fallbacks += est.curve is None and n >= SPRINT_MIN_FRAMES
         cen, p = est.centroids, res.params
         out = []
         for j, ((fr, keep, tag, held), i) in enumerate(zip(self._pending, idx)):

@@ -8,7 +8,9 @@ Frame k of a segment holds the points with ``origin + k * 50 ms <= t < origin + 
 ``lateness`` past its end has arrived; a packet for a closed frame is counted late and left out. A
 timestamp 1 s back or 5 s ahead starts a new segment (a sensor restart): open frames close, the
 runner's track starts again. The background is learnt over the first ``background_s`` seconds
-(``sprintblur.background``); the frames of that period are held until it exists.
+(``sprintblur.background``); until it exists the ground plane stands for it
+(``StreamConfig.ground_clearance``), so a frame goes out as it closes from the first one (with
+``ground_clearance=None`` the frames of that period are held until the model exists).
 """
 from __future__ import annotations
 
@@ -18,7 +20,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from ..background import BackgroundModel, OccupancyLearner
+from ..background import BackgroundModel, GroundPlane, OccupancyLearner
 from ..config import StreamConfig
 from ..frame_step import CorrectedFrame, FrameStep, frame_table
 from ..io import livox_points as lp
@@ -30,13 +32,15 @@ StreamFrame = CorrectedFrame      # what the job emits (the name it had)
 
 class StreamJob:
     """Feed packets with ``add_packets``, then ``finish``; ``on_frame(CorrectedFrame)`` is called
-    for each frame as it completes. Counts: ``late`` (packets for frames already closed),
+    for each frame as it completes (``keep_points=False``: only the frames' figures stay in
+    ``frames`` after that, so a long session's memory does not grow with its frames). Counts: ``late`` (packets for frames already closed),
     ``segments`` (sensor restarts + 1), ``frames_closed``; ``step`` counts the rest."""
 
     def __init__(self, config: Optional[StreamConfig] = None, on_frame: Optional[Callable] = None,
-                 clock=time.monotonic):
+                 clock=time.monotonic, keep_points: bool = True):
         self.cfg = c = config or StreamConfig()
         self.on_frame, self.clock = on_frame, clock
+        self.keep_points = keep_points    # False: a frame's points go once on_frame has had them
         self.frame_ns = int(round(c.chain.frame_duration * 1e9))
         self.late_ns = int(round(c.lateness_s * 1e9))
         self.frames: list[StreamFrame] = []
@@ -44,7 +48,9 @@ class StreamJob:
         self.process_seconds = 0.0
         self.step = FrameStep(c.method, c.chain, c.extraction, extract=c.extract, window_frames=c.window_frames,
                               min_frames=c.min_frames)
-        self.background: Optional[BackgroundModel] = None
+        self.background: Optional[BackgroundModel] = None     # the learnt model, once it exists
+        if c.ground_clearance is not None:
+            self.step.background = GroundPlane(c.ground_clearance)
         self._learner = OccupancyLearner(c.extraction.voxel_size, c.background_window, c.extraction.static_fraction,
                                          c.background_angle_deg)
         self._held: list = []            # closed frames waiting for the background model
@@ -159,7 +165,7 @@ class StreamJob:
         t_start = (self._frame_end_ns(k) - self.frame_ns - self._t0_ns) * 1e-9
         frame = (k, t_start, np.concatenate(pts_l), np.concatenate(t_l), np.concatenate(sensor_l), end_wall,
                  self.segments)
-        if self.background is None:
+        if self.step.background is None and self.cfg.extract:
             self._held.append(frame)
         else:
             self._process(frame, held=False)
@@ -186,6 +192,8 @@ class StreamJob:
             self.frames.append(f)
             if self.on_frame is not None:
                 self.on_frame(f)
+            if not self.keep_points:
+                f.release_points()
 
     def parameters(self) -> dict:
         """Per-frame columns of the frames emitted (as ``FrameParameters.as_table``)."""
