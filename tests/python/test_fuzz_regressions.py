@@ -34,6 +34,8 @@ WHAT = {
     "laz_item_size_chunks_3gb.las": "a 766-byte LAZ file whose POINT10 item announces 63,251 bytes a point: "
                                     "iter_chunks allocated 3.1 GB (50,000 points x the item size) before its "
                                     "ValueError",
+    "bag_extra_field_count.bag": "a ROS 1 bag whose PointCloud2 'line' field has count 2 in one message: numpy's "
+                                 "concatenate raised a ValueError naming no file",
     "npy_bool_in_shape.npy": "an .npy header whose shape holds False, (False, 4, 5): a zero-size array that "
                              "numpy.zeros refused with TypeError",
 }

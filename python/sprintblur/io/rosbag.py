@@ -275,6 +275,8 @@ def _cloud2(msg, time_field, path):
     for key, cands in (("reflectivity", ("reflectivity", "intensity")), ("tag", ("tag",)), ("line", ("line", "ring"))):
         nm = next((low[c] for c in cands if c in low), None)
         if nm is not None:
+            if rec[nm].ndim != 1:   # one value a point, as the sensor writes it
+                raise ValueError(f"{path}: PointCloud2 field {nm} has count > 1 (one {key} value a point expected)")
             extras[key] = np.clip(rec[nm].astype(np.float64).round(), 0, 255).astype(np.uint8)
     return pts, t_ns, extras, src
 
