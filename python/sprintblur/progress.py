@@ -1,9 +1,21 @@
 """Progress of long work on stderr, drawn only when stderr is a terminal (scripts and logs
-get the plain result lines instead)."""
+get the plain result lines instead): a bar, the count, the time spent and an estimate of the
+time left from the rate so far. Every long command draws it this way (the study's methods,
+simulation, training epochs, batch)."""
 from __future__ import annotations
 
 import sys
 import time
+
+
+def format_seconds(s: float) -> str:
+    """12.3 s, 4 min 05 s, 1 h 02 min."""
+    s = max(float(s), 0.0)
+    if s < 60:
+        return f"{s:.1f} s"
+    if s < 3600:
+        return f"{int(s // 60)} min {int(s % 60):02d} s"
+    return f"{int(s // 3600)} h {int(s % 3600 // 60):02d} min"
 
 
 class Progress:
@@ -20,7 +32,10 @@ class Progress:
             filled = int(width * self.done / self.total)
             bar = "#" * filled + "-" * (width - filled)
             elapsed = time.perf_counter() - self.start
-            self.stream.write(f"\r{self.label} [{bar}] {self.done}/{self.total} {elapsed:5.1f}s {note:<24.24}")
+            left = elapsed / self.done * (self.total - self.done)
+            eta = f"~{format_seconds(left)} left" if self.done < self.total else "done"
+            self.stream.write(f"\r{self.label} [{bar}] {self.done}/{self.total} {format_seconds(elapsed)}, "
+                              f"{eta:<12} {note:<24.24}")
             if self.done >= self.total:
                 self.stream.write("\n")
             self.stream.flush()

@@ -156,8 +156,8 @@ def test_skeleton_of_the_default_run_against_the_truths_joints(default_skeleton)
     truth = rec.joints_at(np.clip(sk.times, 0, rec.config.duration))
     err = np.linalg.norm(sk.positions - truth, axis=2)
     h = len(sk.times) // 2
-    # Where it stands (docs/results.md): 0.108 / 0.096 m; the torso joints within a few cm.
-    assert err[:h].mean() < 0.13 and err[h:].mean() < 0.12
+    # Where it stands (docs/skeleton.md): 0.078 / 0.067 m; the torso joints within a few cm.
+    assert err[:h].mean() < 0.10 and err[h:].mean() < 0.085
     torso = [JOINT_NAMES.index(n) for n in ("head", "neck", "left_shoulder", "right_shoulder")]
     assert err[h:, torso].mean() < 0.05
     assert abs(sk.stature - rec.config.height) < 0.12

@@ -26,6 +26,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from ..progress import Progress
 from .checkpoint import atomic_save, classes_of, load_into, plain, safe_load, state_dict_of
 from .data import CLASSES, ShapeSet, augment, list_classes, load_split
 from .model import PointNet2SSG
@@ -249,7 +250,9 @@ def train(config: TrainConfig, log=print) -> dict:
             steps = min(steps, config.max_steps_per_epoch)
         t0 = time.time()
         loss_sum = correct = seen = 0
+        bar = Progress(f"epoch {epoch + 1}/{config.epochs}", steps)
         for s in range(steps):
+            bar.step()
             idx = order[s * config.batch_size:(s + 1) * config.batch_size]
             if single:
                 x = torch.from_numpy(view_batch(train_set.points[idx], rng, config.num_points))

@@ -160,7 +160,11 @@ def simulate_arrays(config: SimConfig):
     local_b = np.full((n_beams, 3), np.nan, dtype=np.float32)
     mixed_b = np.zeros(n_beams, dtype=bool)
 
+    from ..progress import Progress
+
+    bar = Progress("simulating", (n_packages + CHUNK_PACKAGES - 1) // CHUNK_PACKAGES)
     for p0 in range(0, n_packages, CHUNK_PACKAGES):
+        bar.step()
         p1 = min(n_packages, p0 + CHUNK_PACKAGES)
         j = np.arange(p0 * POINTS_PER_PACKAGE, p1 * POINTS_PER_PACKAGE)
         t_rec = (j * POINT_PERIOD_NS) * 1e-9

@@ -18,15 +18,19 @@ from .splines import Knots
 @dataclass
 class FitSettings:
     knot_spacing: float = 0.025      # s
-    iterations: int = 10
+    iterations: int = 18
     points_per_frame: int = 400      # the fit's sample of each frame (every point is carried)
-    scale: float = 0.02              # m: Cauchy scale of the residuals
+    scale: float = 0.02              # m: Cauchy scale of the residuals at the end ...
+    scale_start: float = 0.15        # ... and at the start (wide first: a few far points of a limb
+                                     # that the start put elsewhere still pull it over)
     outlier: float = 0.15            # m: points further than this from every segment are left out
     smooth_position: float = 30.0    # penalty on the pelvis coefficients' second differences (per m^2)
-    smooth_angle: float = 0.3        # ... on the angles' (per rad^2)
+    smooth_angle: float = 0.05       # ... on the angles' (per rad^2)
     size_prior: float = 200.0        # pull of the sizes towards the anthropometric ones (per m^2)
     lateral_prior: float = 200.0
     radius_prior: float = 2000.0
+    depth_prior: float = 200.0
+    radius_relief: float = 1.0        # the trunk's and legs' radii held this much less firmly
     damping: float = 1e-3
 
 
@@ -71,23 +75,26 @@ def fit(points, times, knots: Knots, coef0, shape: Shape, settings: FitSettings 
     smooth = [settings.smooth_position] * 3 + [settings.smooth_angle] * len(ANGLE_FUNCTIONS)
     pen = _penalty(nc, smooth)
     size_w = np.array([settings.size_prior] * len(SIZE_NAMES) + [settings.lateral_prior] * len(LIMB_SEGMENTS)
-                      + [settings.radius_prior] * len(RADIUS_KINDS) + [settings.size_prior])
+                      + [settings.radius_prior * (1.0 if k in ("upper_arm", "forearm", "head") else settings.radius_relief)
+                         for k in RADIUS_KINDS] + [settings.depth_prior])
     history = []
     seg = np.zeros(len(q), dtype=np.int64)
     r = np.zeros(len(q))
     cur = shape
-    for _ in range(settings.iterations):
+    scales = np.geomspace(settings.scale_start, settings.scale, settings.iterations)
+    for it in range(settings.iterations):
+        sigma = float(scales[it])
         cur = shape.with_params(sizes)
         vals = knots.evaluate(coef, t)
         ps = pose(cur, vals)
-        seg = assign(cur, ps, q, settings.outlier)
+        seg = assign(cur, ps, q, max(settings.outlier, 3.0 * sigma))
         use = seg >= 0
         qs, ss = q[use], seg[use]
         sub = type(ps)({k: v[use] for k, v in ps.joint.items()}, ps.trunk_dir[use],
                        {k: v[use] for k, v in ps.seg_start.items()}, {k: v[use] for k, v in ps.seg_end.items()})
         r, g, gs = jacobian(cur, sub, vals[use], qs, ss)
-        w = 1.0 / (1.0 + (r / settings.scale) ** 2)
-        history.append(float(np.sum(np.log1p((r / settings.scale) ** 2))))
+        w = 1.0 / (1.0 + (r / sigma) ** 2)
+        history.append(float(np.sum(np.log1p((r / sigma) ** 2))))
         m = len(qs)
         rows = np.repeat(np.arange(m), nf * 4)
         cols = (np.arange(nf)[None, :, None] * nc + i0[use][:, None, None] + np.arange(4)[None, None, :]).reshape(-1)
