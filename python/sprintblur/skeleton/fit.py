@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.linalg import spsolve
+from scipy.linalg import cho_solve_banded, cholesky_banded
 
 from .model import ANGLE_FUNCTIONS, FUNCTIONS, LIMB_SEGMENTS, PARAM_COUNT, RADIUS_KINDS, SIZE_NAMES, Shape, distances, jacobian, pose
 from .splines import Knots
@@ -54,6 +54,40 @@ def _penalty(count: int, weights) -> sp.csr_matrix:
     d = sp.diags([1.0, -2.0, 1.0], [0, 1, 2], shape=(count - 2, count))
     dtd = (d.T @ d).tocsr()
     return sp.block_diag([w * dtd for w in weights], format="csr")
+
+
+def solve_banded_with_globals(a, rhs, nf: int, nc: int) -> np.ndarray:
+    """Solve the normal equations a x = rhs (symmetric positive definite). The unknowns are nf
+    spline functions of nc coefficients (function-major) and then a few global ones. Ordered by
+    time instead, the splines' block is a band (4 coefficients a point, nf functions): a banded
+    Cholesky for it and a Schur complement for the globals, far cheaper than a general sparse
+    factorisation."""
+    nt = nf * nc
+    f, c = np.divmod(np.arange(nt), nc)
+    perm = c * nf + f                              # function-major -> time-major index
+    a = a.tocsr()
+    att = a[:nt, :nt].tocoo()
+    atg = a[:nt, nt:].toarray()
+    agg = a[nt:, nt:].toarray()
+    i, j = perm[att.row], perm[att.col]
+    up = i <= j
+    u = 4 * nf - 1
+    ab = np.zeros((u + 1, nt))
+    np.add.at(ab, (u + i[up] - j[up], j[up]), att.data[up])
+    chol = cholesky_banded(ab, lower=False)
+    rt = np.empty(nt)
+    rt[perm] = rhs[:nt]
+    tg = np.empty_like(atg)
+    tg[perm] = atg
+    sol = cho_solve_banded((chol, False), np.column_stack([rt, tg]))
+    inv_r, inv_g = sol[:, 0], sol[:, 1:]
+    if agg.size:
+        schur = agg - tg.T @ inv_g
+        xg = np.linalg.solve(schur, rhs[nt:] - tg.T @ inv_r)
+        xt = inv_r - inv_g @ xg
+    else:
+        xg, xt = np.zeros(0), inv_r
+    return np.concatenate([xt[perm], xg])
 
 
 def assign(shape: Shape, ps, q, outlier: float):
@@ -113,7 +147,7 @@ def fit(points, times, knots: Knots, coef0, shape: Shape, settings: FitSettings 
         rhs = rhs + reg @ (x - target)
         diag = a.diagonal()
         a = a + sp.diags(settings.damping * diag + 1e-9)
-        step = spsolve(a.tocsc(), rhs)
+        step = solve_banded_with_globals(a, rhs, nf, nc)
         x = x - step
         coef = x[: nf * nc].reshape(nf, nc).T.copy()
         sizes = x[nf * nc:]

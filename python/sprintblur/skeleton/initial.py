@@ -93,11 +93,7 @@ def _trunk(q, shape: Shape):
     return x, z, th
 
 
-def _limb(q, tree, root, lengths, radii, prox_grid, bend_grid, bend_sign, tail=None):
-    """(proximal angle, distal angle) of a two-segment limb hanging from ``root`` (3,), by the
-    grid of proximal angles and bends (distal = proximal + bend_sign * bend)."""
-    P, B = np.meshgrid(prox_grid, bend_grid, indexing="ij")
-    P, D = P.ravel(), (P + bend_sign * B).ravel()
+def _limb_cost(q, tree, root, lengths, radii, P, D, tail):
     a = np.broadcast_to(root, (P.size, 3))
     mid = a + lengths[0] * direction(P)
     end = mid + lengths[1] * direction(D)
@@ -105,9 +101,26 @@ def _limb(q, tree, root, lengths, radii, prox_grid, bend_grid, bend_sign, tail=N
     if tail is not None:   # the foot, roughly square to the shank
         toe = end + tail[0] * direction(D + tail[1])
         dist = np.minimum(dist, np.abs(_capsule_distance(q, end, toe, *tail[2])))
-    cost = _score(dist, _coverage(tree, a, mid, radii[0][0], 0.5) + _coverage(tree, mid, end, radii[1][0], 0.5))
-    best = int(np.argmin(cost))
-    return float(P[best]), float(D[best])
+    return _score(dist, _coverage(tree, a, mid, radii[0][0], 0.5) + _coverage(tree, mid, end, radii[1][0], 0.5))
+
+
+def _limb(q, tree, root, lengths, radii, prox_range, bend_range, bend_sign, tail=None):
+    """(proximal angle, distal angle) of a two-segment limb hanging from ``root`` (3,): a coarse
+    grid of proximal angles and bends (distal = proximal + bend_sign * bend), then a fine one
+    around the best."""
+    best_p, best_b = None, None
+    for step_p, step_b, span in ((10.0, 16.0, None), (2.5, 4.0, (10.0, 16.0))):
+        if span is None:
+            pg = np.arange(prox_range[0], prox_range[1] + 1e-9, step_p) * _DEG
+            bg = np.arange(bend_range[0], bend_range[1] + 1e-9, step_b) * _DEG
+        else:
+            pg = best_p + np.arange(-span[0], span[0] + 1e-9, step_p) * _DEG
+            bg = np.clip(best_b + np.arange(-span[1], span[1] + 1e-9, step_b) * _DEG,
+                         bend_range[0] * _DEG, bend_range[1] * _DEG)
+        P, B = (g.ravel() for g in np.meshgrid(pg, bg, indexing="ij"))
+        k = int(np.argmin(_limb_cost(q, tree, root, lengths, radii, P, P + bend_sign * B, tail)))
+        best_p, best_b = float(P[k]), float(B[k])
+    return best_p, best_p + bend_sign * best_b
 
 
 def _foot(q, ankle, shank_angle, length, radii):
@@ -129,10 +142,8 @@ def frame_pose(q, shape: Shape):
     pel = np.array([px, py, pz])
     # What the trunk and head explain is no limb's.
     q = q[_trunk_head_distance(q, shape, pel[None], up[None])[0] > 0.03]
-    leg_grid = np.arange(-70, 121, 5) * _DEG
-    knee_grid = np.arange(0, 161, 8) * _DEG
-    arm_grid = np.arange(-80, 101, 6) * _DEG
-    elbow_grid = np.arange(0, 151, 10) * _DEG
+    leg_grid, knee_grid = (-70.0, 120.0), (0.0, 160.0)     # degrees
+    arm_grid, elbow_grid = (-80.0, 100.0), (0.0, 150.0)
     R = shape.radius
     for side, tag in ((1.0, "l"), (-1.0, "r")):
         lateral = side * (q[:, 1] - py)
