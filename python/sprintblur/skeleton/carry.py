@@ -27,6 +27,8 @@ def carry(result: Fit, points, times, to_times, segment=None):
     u = np.asarray(to_times, dtype=np.float64)
     if len(q) == 0:
         return q.copy()
+    if result.heading is not None:      # carried in the straightened frame, then turned back
+        q = result.heading.straighten(q, t)
     va, vb = result.values(t), result.values(u)
     pa, pb = result.pose(t), result.pose(u)
     seg = assign(result.shape, pa, q, outlier=np.inf) if segment is None else np.asarray(segment)
@@ -42,7 +44,7 @@ def carry(result: Fit, points, times, to_times, segment=None):
             origin_a, origin_b = pa.seg_start[name][m], pb.seg_start[name][m]
             turn = -(vb[m, F[name]] - va[m, F[name]])
         out[m] = origin_b + _turn_about_y(q[m] - origin_a, turn)
-    return out
+    return out if result.heading is None else result.heading.unstraighten(out, u)
 
 
 __all__ = ["carry", "SEG"]

@@ -42,6 +42,7 @@ class Fit:
     segment: np.ndarray              # (n,) index into model.SEGMENTS of each point, -1 left out
     residual: np.ndarray             # (n,) signed distance to that segment's surface
     history: list                    # robust cost per iteration
+    heading: object = None           # heading.Heading: the model is posed in its straightened frame
 
     def values(self, t, derivative: bool = False):
         return self.knots.evaluate(self.coef, t, derivative)

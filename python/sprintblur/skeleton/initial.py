@@ -11,6 +11,11 @@ from .model import FUNCTIONS, F, Shape, direction
 
 TRUNCATE = 0.06        # m: a point further from the model counts as this far (another part)
 _DEG = np.pi / 180.0
+COARSE = (7.5, 12.0)   # degrees: the limbs' first grid (proximal angle, bend), refined around its minima
+CANDIDATES = 5         # distinct placements of each limb a frame keeps for the pass over time
+DISTINCT = 20.0        # degrees apart (either angle) for two placements to be distinct
+STEP_SIGMA = 25.0      # degrees: a limb's typical turn from one frame to the next ...
+STEP_WEIGHT = 0.3      # ... costs this much (against the share of points a placement leaves unexplained)
 
 
 def estimate_stature(frames) -> float:
@@ -104,23 +109,32 @@ def _limb_cost(q, tree, root, lengths, radii, P, D, tail):
     return _score(dist, _coverage(tree, a, mid, radii[0][0], 0.5) + _coverage(tree, mid, end, radii[1][0], 0.5))
 
 
-def _limb(q, tree, root, lengths, radii, prox_range, bend_range, bend_sign, tail=None):
-    """(proximal angle, distal angle) of a two-segment limb hanging from ``root`` (3,): a coarse
-    grid of proximal angles and bends (distal = proximal + bend_sign * bend), then a fine one
-    around the best."""
-    best_p, best_b = None, None
-    for step_p, step_b, span in ((10.0, 16.0, None), (2.5, 4.0, (10.0, 16.0))):
-        if span is None:
-            pg = np.arange(prox_range[0], prox_range[1] + 1e-9, step_p) * _DEG
-            bg = np.arange(bend_range[0], bend_range[1] + 1e-9, step_b) * _DEG
-        else:
-            pg = best_p + np.arange(-span[0], span[0] + 1e-9, step_p) * _DEG
-            bg = np.clip(best_b + np.arange(-span[1], span[1] + 1e-9, step_b) * _DEG,
-                         bend_range[0] * _DEG, bend_range[1] * _DEG)
-        P, B = (g.ravel() for g in np.meshgrid(pg, bg, indexing="ij"))
-        k = int(np.argmin(_limb_cost(q, tree, root, lengths, radii, P, P + bend_sign * B, tail)))
-        best_p, best_b = float(P[k]), float(B[k])
-    return best_p, best_p + bend_sign * best_b
+def _limb(q, tree, root, lengths, radii, prox_range, bend_range, bend_sign, tail=None, keep: int = CANDIDATES):
+    """Up to ``keep`` distinct placements [(proximal angle, distal angle, cost)] of a two-segment
+    limb hanging from ``root`` (3,), best first: a coarse grid of proximal angles and bends
+    (distal = proximal + bend_sign * bend), its distinct minima each refined on a fine grid.
+    The cost is the share of the points badly explained (0 all fit, 1 none)."""
+    pg = np.arange(prox_range[0], prox_range[1] + 1e-9, COARSE[0]) * _DEG
+    bg = np.arange(bend_range[0], bend_range[1] + 1e-9, COARSE[1]) * _DEG
+    P, B = (g.ravel() for g in np.meshgrid(pg, bg, indexing="ij"))
+    cost = _limb_cost(q, tree, root, lengths, radii, P, P + bend_sign * B, tail)
+    seeds = []
+    for k in np.argsort(cost):
+        if all(abs(P[k] - p) > DISTINCT * _DEG or abs(B[k] - b) > DISTINCT * _DEG for p, b in seeds):
+            seeds.append((P[k], B[k]))
+            if len(seeds) == keep:
+                break
+    norm = max(len(q), 1) * TRUNCATE ** 2
+    out = []
+    for p0, b0 in seeds:
+        fp = p0 + np.arange(-COARSE[0], COARSE[0] + 1e-9, 2.5) * _DEG
+        fb = np.clip(b0 + np.arange(-COARSE[1], COARSE[1] + 1e-9, 4.0) * _DEG, bend_range[0] * _DEG,
+                     bend_range[1] * _DEG)
+        FP, FB = (g.ravel() for g in np.meshgrid(fp, fb, indexing="ij"))
+        c = _limb_cost(q, tree, root, lengths, radii, FP, FP + bend_sign * FB, tail)
+        k = int(np.argmin(c))
+        out.append((float(FP[k]), float(FP[k] + bend_sign * FB[k]), float(c[k]) / norm))
+    return sorted(out, key=lambda x: x[2])
 
 
 def _foot(q, ankle, shank_angle, length, radii):
@@ -134,7 +148,7 @@ def frame_pose(q, shape: Shape):
     """The function values (len(FUNCTIONS),) of the best coarse pose of one frame's points q (n, 3)
     (all at one time), and the number of points found for each limb."""
     v = np.zeros(len(FUNCTIONS))
-    support = {}
+    support, cands = {}, {}
     px, pz, th = _trunk(q, shape)
     py = float(np.median(q[:, 1]))
     v[:4] = px, py, pz, th
@@ -152,11 +166,13 @@ def frame_pose(q, shape: Shape):
         support[f"leg_{tag}"] = len(leg)
         if len(leg) >= 8:
             sub = leg if len(leg) <= 250 else leg[np.linspace(0, len(leg) - 1, 250).astype(int)]
-            th_a, sh_a = _limb(sub, cKDTree(leg), hip, (shape.thigh, shape.shank), (R["thigh"], R["shank"]),
-                               leg_grid, knee_grid, -1.0, tail=(shape.foot, 95 * _DEG, R["foot"]))
-            ankle = hip + shape.thigh * direction(th_a) + shape.shank * direction(sh_a)
-            v[F[f"thigh_{tag}"]], v[F[f"shank_{tag}"]] = th_a, sh_a
-            v[F[f"foot_{tag}"]] = _foot(sub, ankle, sh_a, shape.foot, R["foot"])
+            found = _limb(sub, cKDTree(leg), hip, (shape.thigh, shape.shank), (R["thigh"], R["shank"]),
+                          leg_grid, knee_grid, -1.0, tail=(shape.foot, 95 * _DEG, R["foot"]))
+            cands[f"leg_{tag}"] = [(th_a, sh_a, c, _foot(sub, hip + shape.thigh * direction(th_a) + shape.shank
+                                                         * direction(sh_a), sh_a, shape.foot, R["foot"]))
+                                   for th_a, sh_a, c in found]
+            th_a, sh_a, _, ft_a = cands[f"leg_{tag}"][0]
+            v[F[f"thigh_{tag}"]], v[F[f"shank_{tag}"]], v[F[f"foot_{tag}"]] = th_a, sh_a, ft_a
         else:
             v[F[f"thigh_{tag}"]] = v[F[f"shank_{tag}"]] = np.nan
             v[F[f"foot_{tag}"]] = np.nan
@@ -166,18 +182,51 @@ def frame_pose(q, shape: Shape):
         support[f"arm_{tag}"] = len(arm)
         if len(arm) >= 6:
             sub = arm if len(arm) <= 200 else arm[np.linspace(0, len(arm) - 1, 200).astype(int)]
-            ua, fa = _limb(sub, cKDTree(arm), shoulder, (shape.upper_arm, shape.forearm + shape.hand),
-                           (R["upper_arm"], R["forearm"]), arm_grid, elbow_grid, 1.0)
-            v[F[f"upper_arm_{tag}"]], v[F[f"forearm_{tag}"]] = ua, fa
+            cands[f"arm_{tag}"] = _limb(sub, cKDTree(arm), shoulder, (shape.upper_arm, shape.forearm + shape.hand),
+                                        (R["upper_arm"], R["forearm"]), arm_grid, elbow_grid, 1.0)
+            v[F[f"upper_arm_{tag}"]], v[F[f"forearm_{tag}"]] = cands[f"arm_{tag}"][0][:2]
         else:
             v[F[f"upper_arm_{tag}"]] = v[F[f"forearm_{tag}"]] = np.nan
-    return v, support
+    return v, support, cands
+
+
+def _best_path(options):
+    """Per frame, the index of the chosen placement: the sequence of least total cost, each
+    frame's placement cost plus the turn from the previous chosen placement (a Viterbi pass).
+    options: per frame a list of (proximal, distal, cost, ...), empty where the limb was unseen."""
+    frames = [k for k, o in enumerate(options) if o]
+    if not frames:
+        return {}
+    sig = STEP_SIGMA * _DEG
+    total = np.array([o[2] for o in options[frames[0]]])
+    back = []
+    for prev, cur in zip(frames[:-1], frames[1:]):
+        a = np.array([o[:2] for o in options[prev]])
+        b = np.array([o[:2] for o in options[cur]])
+        gap = cur - prev
+        turn = (((b[None, :, :] - a[:, None, :]) / sig) ** 2).sum(axis=2) / gap
+        step = total[:, None] + STEP_WEIGHT * turn
+        back.append(np.argmin(step, axis=0))
+        total = step.min(axis=0) + np.array([o[2] for o in options[cur]])
+    pick = {frames[-1]: int(np.argmin(total))}
+    for i in range(len(frames) - 1, 0, -1):
+        pick[frames[i - 1]] = int(back[i - 1][pick[frames[i]]])
+    return pick
 
 
 def initial_values(frames, shape: Shape):
-    """(F, len(FUNCTIONS)) coarse poses of all frames, gaps (NaN) filled from the neighbours,
-    single-frame flips removed by a running median of three."""
-    vals = np.array([frame_pose(q, shape)[0] if len(q) >= 20 else np.full(len(FUNCTIONS), np.nan) for q in frames])
+    """(F, len(FUNCTIONS)) coarse poses of all frames: each limb's placements chosen over time
+    by ``_best_path``, gaps (NaN) filled from the neighbours."""
+    found = [frame_pose(q, shape) if len(q) >= 20 else (np.full(len(FUNCTIONS), np.nan), {}, {}) for q in frames]
+    vals = np.array([f[0] for f in found])
+    for limb, names in (("leg", ("thigh", "shank", "foot")), ("arm", ("upper_arm", "forearm"))):
+        for tag in ("l", "r"):
+            options = [f[2].get(f"{limb}_{tag}", []) for f in found]
+            for k, i in _best_path(options).items():
+                choice = options[k][i]
+                vals[k, F[f"{names[0]}_{tag}"]], vals[k, F[f"{names[1]}_{tag}"]] = choice[0], choice[1]
+                if len(names) == 3:
+                    vals[k, F[f"{names[2]}_{tag}"]] = choice[3]
     for j in range(vals.shape[1]):
         col = vals[:, j]
         ok = np.isfinite(col)
@@ -186,7 +235,4 @@ def initial_values(frames, shape: Shape):
             continue
         idx = np.arange(len(col))
         col[~ok] = np.interp(idx[~ok], idx[ok], col[ok])
-        if j >= 3 and len(col) >= 3:
-            med = np.median(np.stack([np.r_[col[0], col[:-1]], col, np.r_[col[1:], col[-1]]]), axis=0)
-            col[:] = med
     return vals

@@ -30,8 +30,10 @@ ANGLE_NAMES = ("hip_flexion_left", "hip_flexion_right", "knee_flexion_left", "kn
 
 def joints_of(fitted: Fit, t) -> np.ndarray:
     """(n, 15, 3) joint centres at times t."""
-    ps = fitted.pose(np.atleast_1d(np.asarray(t, dtype=np.float64)))
-    return np.stack([ps.joint[n] for n in JOINT_NAMES], axis=1)
+    tt = np.atleast_1d(np.asarray(t, dtype=np.float64))
+    ps = fitted.pose(tt)
+    out = np.stack([ps.joint[n] for n in JOINT_NAMES], axis=1)
+    return out if fitted.heading is None else fitted.heading.unstraighten(out, tt)
 
 
 def angles_of(fitted: Fit, t) -> dict:

@@ -5,6 +5,7 @@ import numpy as np
 
 from ..deskew import fit_body_track
 from .fit import FitSettings, fit
+from .heading import heading_of
 from .initial import estimate_stature, initial_values
 from .._validation import TIME_LIMIT
 from .joints import JOINT_NAMES, Skeleton, angles_of, confidence_of, joints_of
@@ -74,6 +75,9 @@ def fit_skeleton(points, times, stature=None, settings: FitSettings = FitSetting
     t = np.asarray(times, dtype=np.float64)
     if frame is None:
         frame, t_ref = frame_split(t)
+    _, track = compensated_frames(p, t, frame, t_ref)
+    heading = heading_of(track, t_ref, float(t.min()), float(t.max()))
+    p = heading.straighten(p, t)
     frames, track = compensated_frames(p, t, frame, t_ref)
     h = float(stature) if stature is not None else estimate_stature(frames)
     shape = Shape.from_stature(h)
@@ -82,6 +86,7 @@ def fit_skeleton(points, times, stature=None, settings: FitSettings = FitSetting
     coef = initial_coefficients(knots, vals, t_ref, track, frames)
     use = thinned(frame, len(t_ref), settings.points_per_frame)
     result = fit(p[use], t[use], knots, coef, shape, settings)
+    result.heading = heading
     return result, t_ref, vals, coef, frame[use]
 
 
