@@ -179,3 +179,29 @@ def test_skeleton_method_beats_deskew_on_the_true_surface():
     err = {m: g["summary"]["all"]["mean_error"] for m, g in st.geometry.items()}
     second = {m: g["summary"]["second_half"]["mean_error"] for m, g in st.geometry.items()}
     assert err["skeleton"] < err["deskew"] and second["skeleton"] < second["deskew"]
+
+
+@pytest.mark.slow
+def test_toe_offs_from_the_feet_are_nearer_the_truth_than_the_points():
+    from sprintblur.sim.recording import default_recording
+    from sprintblur.sprint import analyze_sprint
+
+    rec = default_recording()
+    errors = {}
+    for use in (False, True):
+        a = analyze_sprint(rec, skeleton=use)
+        o = a.profile["time_origin"]
+        err = []
+        for s in a.profile["steps"]:
+            if not (s.get("detected", True) and s.get("resolved")):
+                continue
+            truth = rec.contacts[rec.contacts[:, 1] == (0 if s["foot"] == "left" else 1)]
+            j = int(np.argmin(np.abs(truth[:, 2] - (s["touchdown"] + o))))
+            err.append(abs(s["toe_off"] + o - truth[j, 3]))
+        errors[use] = np.median(err)
+        if use:
+            sources = {s["toe_off_source"] for s in a.profile["steps"]}
+            assert sources <= {"points", "skeleton"} and "skeleton" in sources
+            assert {s["touchdown_source"] for s in a.profile["steps"]} == {"points"}
+            assert a.skeleton is not None
+    assert errors[True] < errors[False]

@@ -43,7 +43,10 @@ def _write(args, analysis, skeleton) -> str:
     with output_folder(args.output, args.overwrite, [args.input], kind="sprint-profile") as tmp:
         write_profile_files(tmp, analysis)
         if skeleton is not None:
-            write_skeleton_files(tmp, skeleton, analysis.profile["steps"])
+            origin = analysis.profile["time_origin"]   # the steps' times are from the first point
+            steps = [dict(r, touchdown=r["touchdown"] + origin, toe_off=r["toe_off"] + origin)
+                     for r in analysis.profile["steps"]]
+            write_skeleton_files(tmp, skeleton, steps)
     return os.fspath(args.output)
 
 
@@ -59,13 +62,9 @@ def run(args) -> int:
         raise ValueError(f"{opts.path}: the file holds no points")
     a = analyze_sprint(rec, body_mass=args.body_mass, stature=args.stature, splits=splits,
                        temperature=args.temperature, pressure=args.pressure, wind=args.wind, mounting=opts.mount,
-                       track_axes=opts.track_axes, extract=opts.extract, lane_box=opts.lane_box)
-    skeleton = None
-    if not args.no_skeleton:
-        from ..skeleton import track_skeleton
-
-        skeleton = track_skeleton(rec, stature=args.stature, mounting=opts.mount, track_axes=opts.track_axes,
-                                  extract=opts.extract, lane_box=opts.lane_box)
+                       track_axes=opts.track_axes, extract=opts.extract, lane_box=opts.lane_box,
+                       skeleton=not args.no_skeleton)
+    skeleton = a.skeleton
     out = _write(args, a, skeleton)
     pr = a.profile
     for n in pr["notes"]:

@@ -27,6 +27,7 @@ class SprintAnalysis:
     velocity_model: np.ndarray
     posture: dict
     notes: list = field(default_factory=list)
+    skeleton: object = None             # skeleton.Skeleton where asked for
 
 
 def runner_points(source, times, mounting, track_axes, extract, lane_box):
@@ -72,7 +73,7 @@ def runner_points(source, times, mounting, track_axes, extract, lane_box):
 
 def analyze_sprint(source, times=None, *, body_mass=None, stature=None, splits=DEFAULT_SPLITS,
                    temperature=20.0, pressure=1013.25, wind=0.0, mounting=None, track_axes=False,
-                   extract=None, lane_box=None) -> SprintAnalysis:
+                   extract=None, lane_box=None, skeleton: bool = False) -> SprintAnalysis:
     """Analyse a sprint.
 
     ``source``: a recording path, a ``PointRecording`` (sensor axes unless ``track_axes``),
@@ -82,6 +83,8 @@ def analyze_sprint(source, times=None, *, body_mass=None, stature=None, splits=D
     the force-velocity profile, with air drag from ``stature`` (m; 1.75 m assumed and said
     so where not given), ``temperature`` (deg C), ``pressure`` (hPa) and ``wind`` (m/s,
     positive from behind); ``stature`` also gives the optimal-profile comparison.
+    ``skeleton``: also fit the runner's skeleton (``sprintblur.skeleton``) to the same points;
+    toe-offs are then read from its feet where they can be (the steps say which).
     """
     check_body(body_mass, stature)
     dist = parse_splits(splits)
@@ -126,6 +129,13 @@ def analyze_sprint(source, times=None, *, body_mass=None, stature=None, splits=D
 
     contacts = find_contacts(p, t, ref.frame_t, ref.frame_y, distance=fit.position)
     contacts = [c for c in contacts if c["touchdown"] >= fit.t0 - 0.3]
+    sk = None
+    if skeleton:
+        from ..skeleton import track_skeleton
+        from ..skeleton.contacts import refine_toe_offs
+
+        sk = track_skeleton(p, t, stature=stature)
+        contacts = refine_toe_offs(sk, contacts)
     rows = step_table(contacts)
     t_mid = 0.5 * (max(fit.t0, t_rec0) + float(t.max()))
     halves = summarise_steps(rows, t_mid)
@@ -161,4 +171,4 @@ def analyze_sprint(source, times=None, *, body_mass=None, stature=None, splits=D
         "unresolved": unresolved, "notes": notes,
     }
     return SprintAnalysis(fit=fit, reference=ref, profile=profile, velocity_t=vt, velocity=v_meas,
-                          velocity_model=v_model, posture=pos, notes=notes)
+                          velocity_model=v_model, posture=pos, notes=notes, skeleton=sk)

@@ -51,7 +51,7 @@ def _tables(folder, pr):
     _csv(os.path.join(folder, "velocity.csv"), ["t", "v", "v_model", "a_model"],
          zip(v["t"], v["v"], v["v_model"], v["a_model"]))
     cols = ["index", "foot", "touchdown", "toe_off", "x", "y", "step_length", "step_frequency", "contact_time",
-            "flight_time", "n_points", "detected", "resolved"]
+            "flight_time", "n_points", "detected", "resolved", "touchdown_source", "toe_off_source"]
     _csv(os.path.join(folder, "steps.csv"), cols, [[s.get(c) for c in cols] for s in pr["steps"]])
     po = pr["posture"]
     _csv(os.path.join(folder, "posture.csv"), ["t", "lean_deg", "head_height"],
