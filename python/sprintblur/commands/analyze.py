@@ -32,21 +32,17 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def _write(args, analysis, skeleton) -> str:
+def _write(args, analysis) -> str:
     """The profile and the skeleton's files, published together as one folder."""
     import os
 
     from ..io.atomic import output_folder
-    from ..skeleton.output import write_skeleton_files
+    from ..skeleton.output import write_analysis_skeleton
     from ..sprint.profile_output import write_profile_files
 
     with output_folder(args.output, args.overwrite, [args.input], kind="sprint-profile") as tmp:
         write_profile_files(tmp, analysis)
-        if skeleton is not None:
-            origin = analysis.profile["time_origin"]   # the steps' times are from the first point
-            steps = [dict(r, touchdown=r["touchdown"] + origin, toe_off=r["toe_off"] + origin)
-                     for r in analysis.profile["steps"]]
-            write_skeleton_files(tmp, skeleton, steps)
+        write_analysis_skeleton(tmp, analysis)
     return os.fspath(args.output)
 
 
@@ -65,7 +61,7 @@ def run(args) -> int:
                        track_axes=opts.track_axes, extract=opts.extract, lane_box=opts.lane_box,
                        skeleton=not args.no_skeleton)
     skeleton = a.skeleton
-    out = _write(args, a, skeleton)
+    out = _write(args, a)
     pr = a.profile
     for n in pr["notes"]:
         print(n)

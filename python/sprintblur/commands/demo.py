@@ -80,9 +80,10 @@ def run(args) -> int:
 
     from ._common import sprint_analysis
 
-    # The simulated runner's mass and stature, as a coach would give them: the force-velocity profile.
+    # The simulated runner's mass and stature, as a coach would give them: the force-velocity profile
+    # (and the skeleton's scale).
     sprint, sprint_note = sprint_analysis(study.points, study.times, body_mass=rec.config.body_mass,
-                                          stature=rec.config.height)
+                                          stature=rec.config.height, skeleton=True)
     truth = rec.config.sprint
     print(f"\n{sprint_note} (simulated: MSS {truth.v_max:.2f} m/s, tau {truth.tau:.2f} s)")
 

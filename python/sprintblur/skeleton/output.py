@@ -98,3 +98,27 @@ def write_skeleton_files(folder, skeleton: Skeleton, contacts=()) -> list:
         plt.close(fig)
         written.append("skeleton_sticks.png")
     return written
+
+
+def write_analysis_skeleton(folder, analysis) -> list:
+    """The skeleton of a sprint analysis (``analyze_sprint(..., skeleton=True)``) written beside its
+    profile, with the analysis's contacts (its steps' times are from the recording's first point)."""
+    if analysis.skeleton is None:
+        return []
+    origin = analysis.profile["time_origin"]
+    steps = [dict(r, touchdown=r["touchdown"] + origin, toe_off=r["toe_off"] + origin) for r in analysis.profile["steps"]]
+    written = write_skeleton_files(folder, analysis.skeleton, steps)
+    page = os.path.join(folder, "index.html")
+    if os.path.exists(page):   # the profile's page gains the skeleton's section
+        sk = analysis.skeleton
+        low = [n.replace("_", " ") for n, c in zip(sk.joint_names, sk.confidence.mean(axis=0)) if c < 0.5]
+        section = ("<h2>Skeleton</h2><p>Stature {:.2f} m ({}); joints and confidence: <a href='skeleton.csv'>"
+                   "skeleton.csv</a>, joint angles: <a href='angles.csv'>angles.csv</a>{}.</p>").format(
+            sk.stature, "given" if sk.stature_given else "estimated from the points",
+            "; low confidence: " + ", ".join(low) if low else "")
+        section += "".join(f"<p><img src='{f}'></p>" for f in written if f.endswith(".png"))
+        text = open(page).read()
+        cut = text.rfind("</body>")
+        with open(page, "w") as fh:
+            fh.write(text[:cut] + section + text[cut:] if cut >= 0 else text + section)
+    return written
