@@ -11,7 +11,7 @@ cd "$(dirname "$0")/.."
 extras=${SPRINTBLUR_EXTRAS:-test,recognition}
 debian_packages=(libpcl-dev libeigen3-dev libnanoflann-dev catch2 build-essential)
 # Headless Chromium opens the report's page in the tests (its 3-D view, driven by its controls).
-if [[ ",$extras," == *",test,"* ]]; then debian_packages+=(chromium); fi
+if [[ ",$extras," == *",test,"* ]]; then debian_packages+=(chromium fonts-liberation); fi
 missing=()
 for p in "${debian_packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
