@@ -1,5 +1,5 @@
 """The skeleton against the simulator's truth on runs of several kinds: MPJPE per half of the run
-(ankles and wrists apart), hip and knee flexion and trunk lean RMSE, the skeleton method's mean
+(ankles and wrists apart), hip and knee flexion and trunk lean RMSE, the skeleton methods' mean
 point error to the true surface beside deskew's and the proposed method's, and the tracker's cost
 a frame. The tracker reads nothing of the simulator but the points and their times; the truth's
 joint angles are computed here from its joint centres, projected on the running plane.
@@ -54,7 +54,7 @@ def true_angles(truth) -> dict:
 
 def evaluate(name: str, overrides: dict) -> dict:
     rec = simulate(SimConfig().with_overrides(**overrides), cache=True)
-    st = run_study(rec, selection="extraction", methods=["proposed", "deskew", "skeleton"],
+    st = run_study(rec, selection="extraction", methods=["proposed", "deskew", "deskew+proposed", "skeleton", "skeleton+proposed"],
                    config=ChainConfig(drop_sparse_frames=True), check_plausible=False)
     geo = {m: {h: g["summary"][h]["mean_error"] for h in ("all", "first_half", "second_half")}
            for m, g in st.geometry.items()}
@@ -75,6 +75,7 @@ def evaluate(name: str, overrides: dict) -> dict:
         "angle_rmse": {k: [float(np.sqrt(np.mean((sk.angles[k][s] - v[s]) ** 2))) for s in halves]
                        for k, v in ang.items()},
         "geometry": geo, "skeleton_over_proposed": geo["skeleton"]["all"] / geo["proposed"]["all"],
+        "skeleton_proposed_over_proposed": geo["skeleton+proposed"]["all"] / geo["proposed"]["all"],
         "stature": [sk.stature, rec.config.height], "cpu_ms_per_frame": 1000.0 * cpu / len(sk.times),
     }
 
@@ -92,7 +93,9 @@ def main():
         print(f"{name:14s} MPJPE {r['mpjpe'][0]:.3f} / {r['mpjpe'][1]:.3f} m (ankles {r['ankles'][0]:.3f} / "
               f"{r['ankles'][1]:.3f}, wrists {r['wrists'][0]:.3f} / {r['wrists'][1]:.3f}); point error skeleton "
               f"{g['skeleton']['all']:.4f} / {g['skeleton']['second_half']:.4f}, deskew {g['deskew']['all']:.4f} / "
-              f"{g['deskew']['second_half']:.4f}, x{r['skeleton_over_proposed']:.2f} of proposed; knee RMSE "
+              f"{g['deskew']['second_half']:.4f}, x{r['skeleton_over_proposed']:.2f} of proposed; skeleton+proposed "
+              f"{g['skeleton+proposed']['all']:.4f} / {g['skeleton+proposed']['second_half']:.4f} "
+              f"(x{r['skeleton_proposed_over_proposed']:.2f}); knee RMSE "
               f"{r['angle_rmse']['knee_flexion_left'][0]:.1f} / {r['angle_rmse']['knee_flexion_left'][1]:.1f} deg, "
               f"hip {r['angle_rmse']['hip_flexion_left'][0]:.1f} / {r['angle_rmse']['hip_flexion_left'][1]:.1f}, "
               f"trunk {r['angle_rmse']['trunk_lean'][0]:.1f} / {r['angle_rmse']['trunk_lean'][1]:.1f}; "

@@ -104,9 +104,11 @@ def _deskewed(w, idx, then_proposed: bool):
     return _output([out[i] for i in idx], [np.flatnonzero(w.masks[i]) for i in idx], w, idx, *params, timings)
 
 
-def _skeletal(w, idx):
+def _skeletal(w, idx, then_proposed: bool):
     """Every point carried to its frame's reference time by its segment of the skeleton fitted
-    to the window's points at their own times (``sprintblur.skeleton``)."""
+    to the window's points at their own times (``sprintblur.skeleton``); then, for
+    "skeleton+proposed", the proposed correction with r_t at ``deskew_r_floor`` (what is left
+    moving is the sensor's noise and the model's misfit, not a frame's motion)."""
     from .skeleton.carry import carry
     from .skeleton.tracker import fit_skeleton
 
@@ -119,9 +121,21 @@ def _skeletal(w, idx):
     fitted = fit_skeleton(allp, allt, frame=frame, t_ref=w.t_ref)[0]
     moved = carry(fitted, allp, allt, w.t_ref[frame])
     start = np.concatenate([[0], np.cumsum(count)])
-    out = [moved[start[i]:start[i + 1]] for i in idx]
-    return _output(out, [np.flatnonzero(w.masks[i]) for i in idx], w, idx,
-                   timings={"skeleton": time.perf_counter() - t0})
+    out = [moved[start[i]:start[i + 1]] for i in range(len(pts))]
+    timings = {"skeleton": time.perf_counter() - t0}
+    params = (None, None, None)
+    if then_proposed:
+        c = w.config
+        t0 = time.perf_counter()
+        cen = centroid_track(out)
+        head = head_track(out, cen, c.head_min_height, c.head_radius)
+        y_t, z_t = lateral_vertical_thresholds(head, c.smoothing_window, c.threshold_floor)
+        params = (np.full(len(out), c.deskew_r_floor), y_t, z_t)
+        timings["estimate_deskewed"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        out = filters.correct_frames(out, *params, threads=c.threads)
+        timings["correct"] = time.perf_counter() - t0
+    return _output([out[i] for i in idx], [np.flatnonzero(w.masks[i]) for i in idx], w, idx, *params, timings)
 
 
 @dataclass(frozen=True)
@@ -146,10 +160,13 @@ _ALL = (
     Method("deskew", "Deskew", "Deskew (per-point time)", ("split", "sor", "deskew"), True, False,
            lambda w, idx: _deskewed(w, idx, then_proposed=False), in_figures=True),
     Method("skeleton", "Skeleton", "Skeleton deskew (per-point time, per segment)", ("split", "sor", "skeleton"), True,
-           False, _skeletal, in_figures=True),
+           False, lambda w, idx: _skeletal(w, idx, then_proposed=False), in_figures=True),
     Method("deskew+proposed", "Deskew + proposed", "Deskew + proposed",
            ("split", "sor", "deskew", "estimate_deskewed", "correct"), True, False,
            lambda w, idx: _deskewed(w, idx, then_proposed=True)),
+    Method("skeleton+proposed", "Skeleton + proposed", "Skeleton + proposed",
+           ("split", "sor", "skeleton", "estimate_deskewed", "correct"), True, False,
+           lambda w, idx: _skeletal(w, idx, then_proposed=True)),
 )
 
 REGISTRY = {m.name: m for m in _ALL}
