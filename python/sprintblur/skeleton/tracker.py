@@ -8,6 +8,7 @@ from .fit import FitSettings, fit
 from .heading import heading_of
 from .initial import estimate_stature, initial_values
 from .._validation import TIME_LIMIT
+from ..runner_points import runner_points
 from .joints import JOINT_NAMES, Skeleton, angles_of, confidence_of, joints_of
 from .model import FUNCTIONS, SIZE_NAMES, Shape
 from .splines import Knots
@@ -123,8 +124,6 @@ def track_skeleton(source, times=None, *, stature=None, settings: FitSettings | 
     ``stature`` (m) fixes the sizes' scale; without it the stature is estimated from the
     points (and refined, with the segment lengths, by the fit).
     """
-    from ..sprint.analysis import runner_points
-
     if stature is not None and not (isinstance(stature, (int, float)) and not isinstance(stature, bool)
                                     and 1.0 <= float(stature) <= 2.3):
         raise ValueError(f"stature must be a number of metres within 1.0..2.3, got {stature!r}")
