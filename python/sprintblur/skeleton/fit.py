@@ -126,7 +126,8 @@ def fit(points, times, knots: Knots, coef0, shape: Shape, settings: FitSettings 
         use = seg >= 0
         qs, ss = q[use], seg[use]
         sub = type(ps)({k: v[use] for k, v in ps.joint.items()}, ps.trunk_dir[use],
-                       {k: v[use] for k, v in ps.seg_start.items()}, {k: v[use] for k, v in ps.seg_end.items()})
+                       {k: v[use] for k, v in ps.seg_start.items()}, {k: v[use] for k, v in ps.seg_end.items()},
+                       {k: v[use] for k, v in ps.pivot.items()})
         r, g, gs = jacobian(cur, sub, vals[use], qs, ss)
         w = 1.0 / (1.0 + (r / sigma) ** 2)
         history.append(float(np.sum(np.log1p((r / sigma) ** 2))))

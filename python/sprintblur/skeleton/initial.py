@@ -58,7 +58,8 @@ def _coverage(tree, a, b, radius, weight):
 def _trunk_head_distance(q, shape: Shape, base, up):
     """(H, n) distance of points q to the trunk sheet and head of H placements (pelvis base (H, 3),
     trunk direction up (H, 3))."""
-    a = base - shape.pelvis_drop * up
+    fwd = np.stack([up[:, 2], np.zeros(len(up)), -up[:, 0]], axis=1)
+    a = base - shape.pelvis_drop * up - shape.buttock * fwd
     b = base + shape.trunk * up
     ry = np.clip(q[None, :, 1] - base[:, None, 1], -shape.trunk_half_width, shape.trunk_half_width)
     rel = q[None] - a[:, None]

@@ -78,9 +78,14 @@ class Shape:
     shank: float
     foot: float             # ankle to toes
     head_offset: float      # base of the neck to the head's centre, along the trunk
-    pelvis_drop: float      # the trunk sheet goes this far below the hip joints
+    pelvis_drop: float      # the trunk sheet goes this far below the hip joints ...
+    buttock: float          # ... and its lower end this much further back: the buttocks lie well
+                            # behind the hip joints (their centres about 0.14 m in front of the
+                            # buttocks' surface in an adult of 1.75 m), the chest less so
     trunk_half_width: float
     radius: dict = field(default_factory=dict)   # segment -> (proximal, distal) radius
+    calf_back: float = 0.0          # the thigh's and shank's surfaces centred this far behind the
+                                    # line of their joints (hamstrings, calf: the muscle is behind the bone)
     heel: float = 0.0               # the foot's sole: from this far behind the ankle ...
     sole_drop: float = 0.0          # ... this far below its axis
     lateral: np.ndarray = field(default_factory=lambda: np.zeros(len(LIMB_SEGMENTS)))
@@ -102,8 +107,8 @@ class Shape:
                    upper_arm=(f["shoulder_height"] - f["elbow_height"]) * h,
                    forearm=(f["elbow_height"] - f["wrist_height"]) * h, hand=0.8 * f["hand_length"] * h,
                    thigh=(f["hip_height"] - f["knee_height"]) * h, shank=(f["knee_height"] - f["ankle_height"]) * h,
-                   foot=0.75 * f["foot_length"] * h, head_offset=0.09 * h, pelvis_drop=0.06 * h,
-                   trunk_half_width=0.045 * h, radius=radius, heel=0.2 * f["foot_length"] * h,
+                   foot=0.75 * f["foot_length"] * h, head_offset=0.09 * h, pelvis_drop=0.06 * h, buttock=0.025 * h,
+                   trunk_half_width=0.045 * h, radius=radius, heel=0.2 * f["foot_length"] * h, calf_back=0.008 * h,
                    sole_drop=f["ankle_height"] * h - radius["foot"][0])
 
     def length(self, seg: str) -> float:
@@ -146,8 +151,9 @@ class Pose:
 
     joint: dict
     trunk_dir: np.ndarray
-    seg_start: dict       # segment -> (n, 3) proximal joint
-    seg_end: dict         # segment -> (n, 3) distal end of its surface
+    seg_start: dict       # segment -> (n, 3) proximal end of its surface's axis
+    seg_end: dict         # segment -> (n, 3) distal end of its surface's axis
+    pivot: dict = None    # limb segment -> (n, 3) the joint it turns about
 
 
 def pose(shape: Shape, values) -> Pose:
@@ -161,9 +167,10 @@ def pose(shape: Shape, values) -> Pose:
     j = {"pelvis": p, "neck": p + shape.trunk * up}
     j["head"] = j["neck"] + shape.head_offset * up
     sheet = shape.trunk_forward * fwd
-    start, end = {"trunk": p - shape.pelvis_drop * up + sheet}, {"trunk": j["neck"] + sheet}
+    start, end = {"trunk": p - shape.pelvis_drop * up - shape.buttock * fwd + sheet}, {"trunk": j["neck"] + sheet}
     start["head"] = end["head"] = j["head"]
     lat = dict(zip(LIMB_SEGMENTS, shape.lateral))
+    pivot = {}
     for side, tag in ((1.0, "l"), (-1.0, "r")):
         name = "left" if tag == "l" else "right"
         sh = p + (shape.trunk - shape.shoulder_drop) * up + side * shape.shoulder_half * ey
@@ -178,11 +185,15 @@ def pose(shape: Shape, values) -> Pose:
         toe = an + shape.foot * d_f + lat[f"foot_{tag}"] * ey
         j.update({f"{name}_shoulder": sh, f"{name}_elbow": el, f"{name}_wrist": wr, f"{name}_hip": hip,
                   f"{name}_knee": kn, f"{name}_ankle": an, f"{name}_toe": toe})
-        start.update({f"upper_arm_{tag}": sh, f"forearm_{tag}": el, f"thigh_{tag}": hip, f"shank_{tag}": kn,
-                      f"foot_{tag}": an - shape.heel * d_f + sole})
-        end.update({f"upper_arm_{tag}": el, f"forearm_{tag}": wr + shape.hand * d_fa, f"thigh_{tag}": kn,
-                    f"shank_{tag}": an, f"foot_{tag}": toe + sole})
-    return Pose(j, up, start, end)
+        back_th = -shape.calf_back * direction(v[:, F[f"thigh_{tag}"]] + np.pi / 2)
+        back_sh = -shape.calf_back * direction(v[:, F[f"shank_{tag}"]] + np.pi / 2)
+        start.update({f"upper_arm_{tag}": sh, f"forearm_{tag}": el, f"thigh_{tag}": hip + back_th,
+                      f"shank_{tag}": kn + back_sh, f"foot_{tag}": an - shape.heel * d_f + sole})
+        end.update({f"upper_arm_{tag}": el, f"forearm_{tag}": wr + shape.hand * d_fa, f"thigh_{tag}": kn + back_th,
+                    f"shank_{tag}": an + back_sh, f"foot_{tag}": toe + sole})
+        pivot.update({f"upper_arm_{tag}": sh, f"forearm_{tag}": el, f"thigh_{tag}": hip, f"shank_{tag}": kn,
+                      f"foot_{tag}": an})
+    return Pose(j, up, start, end, pivot)
 
 
 def closest(shape: Shape, ps: Pose, seg: str, q):
@@ -261,9 +272,8 @@ def jacobian(shape: Shape, ps: Pose, values, q, seg_index):
             g[m, F[parent]] = -np.einsum("ij,ij->i", nm, shape.length(parent) * d_dir)
             gs[m, SIZE_NAMES.index(_KIND[parent])] = -np.einsum("ij,ij->i", nm, direction(phi))
             gs[m, _LAT0 + LIMB_SEGMENTS.index(parent)] = -nm[:, 1]
-        # The segment turns about its joint (the foot's surface starts at the heel, behind it).
-        a = ps.joint[("left" if seg.endswith("_l") else "right") + "_ankle"][m] if seg.startswith("foot") \
-            else ps.seg_start[seg][m]
+        # The segment turns about its joint (its surface's axis can lie off it: the heel, the calf).
+        a = ps.pivot[seg][m]
         g[m, F[seg]] = -np.einsum("ij,ij->i", nm, _turn(q[m] - a))
         s = frac[m]
         if _KIND[seg] in SIZE_NAMES:
