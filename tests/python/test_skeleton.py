@@ -156,8 +156,8 @@ def test_skeleton_of_the_default_run_against_the_truths_joints(default_skeleton)
     truth = rec.joints_at(np.clip(sk.times, 0, rec.config.duration))
     err = np.linalg.norm(sk.positions - truth, axis=2)
     h = len(sk.times) // 2
-    # Where it stands (docs/skeleton.md): 0.078 / 0.067 m; the torso joints within a few cm.
-    assert err[:h].mean() < 0.10 and err[h:].mean() < 0.085
+    # Where it stands (docs/skeleton.md): 0.063 / 0.054 m; the torso joints within a few cm.
+    assert err[:h].mean() < 0.08 and err[h:].mean() < 0.07
     torso = [JOINT_NAMES.index(n) for n in ("head", "neck", "left_shoulder", "right_shoulder")]
     assert err[h:, torso].mean() < 0.05
     assert abs(sk.stature - rec.config.height) < 0.12
@@ -167,7 +167,7 @@ def test_skeleton_of_the_default_run_against_the_truths_joints(default_skeleton)
     lean = sk.angles["trunk_lean"]
     d = truth[:, 1] - truth[:, 8]
     true_lean = np.degrees(np.arctan2(d[:, 0], d[:, 2]))
-    assert np.sqrt(np.mean((lean[h:] - true_lean[h:]) ** 2)) < 7.0
+    assert np.sqrt(np.mean((lean[h:] - true_lean[h:]) ** 2)) < 4.0     # 2.0 deg measured
 
 
 @pytest.mark.slow
@@ -179,6 +179,10 @@ def test_skeleton_method_beats_deskew_on_the_true_surface():
     err = {m: g["summary"]["all"]["mean_error"] for m, g in st.geometry.items()}
     second = {m: g["summary"]["second_half"]["mean_error"] for m, g in st.geometry.items()}
     assert err["skeleton"] < err["deskew"] and second["skeleton"] < second["deskew"]
+    # With the proposed correction after it: 0.0256 / 0.0321 m measured (targets 0.028 / 0.033).
+    st2 = run_study(default_recording(), methods=["skeleton+proposed"])
+    s2 = st2.geometry["skeleton+proposed"]["summary"]
+    assert s2["all"]["mean_error"] < 0.028 and s2["second_half"]["mean_error"] < 0.033
 
 
 @pytest.mark.slow
