@@ -209,3 +209,28 @@ def test_toe_offs_from_the_feet_are_nearer_the_truth_than_the_points():
             assert {s["touchdown_source"] for s in a.profile["steps"]} == {"points"}
             assert a.skeleton is not None
     assert errors[True] < errors[False]
+
+
+def test_elbow_prior_is_the_gradient_of_its_penalty():
+    from sprintblur.skeleton.fit import _elbow_prior
+    from sprintblur.skeleton.model import F
+
+    rng = np.random.default_rng(4)
+    nf, nc, ng = len(FUNCTIONS), 12, 3
+    coef0 = rng.normal(size=(nc, nf))
+    mat, rhs = _elbow_prior(coef0, nf, nc, ng, 0.7)
+    x = rng.normal(size=nf * nc + ng)
+
+    def penalty(x):
+        total = 0.0
+        for tag in ("l", "r"):
+            ua, fa = F[f"upper_arm_{tag}"], F[f"forearm_{tag}"]
+            bend = np.median(coef0[:, fa] - coef0[:, ua])
+            total += 0.5 * 0.7 * np.sum((x[fa * nc:(fa + 1) * nc] - x[ua * nc:(ua + 1) * nc] - bend) ** 2)
+        return total
+
+    eps = 1e-6
+    fd = np.array([(penalty(x + eps * np.eye(len(x))[i]) - penalty(x - eps * np.eye(len(x))[i])) / (2 * eps)
+                   for i in range(len(x))])
+    assert np.allclose(mat @ x - rhs, fd, atol=1e-6)
+    assert abs(penalty(x) - 0.5 * x @ (mat @ x) + rhs @ x - penalty(np.zeros_like(x))) < 1e-9

@@ -11,7 +11,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.linalg import cho_solve_banded, cholesky_banded
 
-from .model import ANGLE_FUNCTIONS, FUNCTIONS, LIMB_SEGMENTS, PARAM_COUNT, RADIUS_KINDS, SIZE_NAMES, Shape, distances, jacobian, pose
+from .model import ANGLE_FUNCTIONS, F, FUNCTIONS, LIMB_SEGMENTS, PARAM_COUNT, RADIUS_KINDS, SIZE_NAMES, Shape, distances, jacobian, pose
 from .splines import Knots
 
 
@@ -32,6 +32,7 @@ class FitSettings:
     depth_prior: float = 200.0
     radius_relief: float = 1.0        # the trunk's and legs' radii held this much less firmly
     damping: float = 1e-3
+    elbow_prior: float = 0.003       # pull of the elbows' flexion to its median (per rad^2 a coefficient)
 
 
 @dataclass
@@ -91,6 +92,27 @@ def solve_banded_with_globals(a, rhs, nf: int, nc: int) -> np.ndarray:
     return np.concatenate([xt[perm], xg])
 
 
+def _elbow_prior(coef0, nf: int, nc: int, n_global: int, weight: float):
+    """A weak pull of each elbow's flexion (forearm minus upper-arm angle) towards its median
+    over the run from the start: a sprinter's elbow angle changes far less than the shoulder's,
+    and it is what carries an arm hidden in front of the trunk. (A quadratic penalty: its matrix
+    and the constant part of its gradient.)"""
+    n = nf * nc + n_global
+    rows, cols, vals = [], [], []
+    rhs = np.zeros(n)
+    for tag in ("l", "r"):
+        ua, fa = F[f"upper_arm_{tag}"], F[f"forearm_{tag}"]
+        bend = float(np.median(coef0[:, fa] - coef0[:, ua]))
+        iu, jf = ua * nc + np.arange(nc), fa * nc + np.arange(nc)
+        rows += [jf, iu, jf, iu]
+        cols += [jf, iu, iu, jf]
+        vals += [np.full(nc, weight), np.full(nc, weight), np.full(nc, -weight), np.full(nc, -weight)]
+        rhs[jf] += weight * bend
+        rhs[iu] -= weight * bend
+    mat = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
+    return mat, rhs
+
+
 def assign(shape: Shape, ps, q, outlier: float):
     dist = distances(shape, ps, q)
     seg = np.argmin(np.abs(dist), axis=1)
@@ -112,6 +134,7 @@ def fit(points, times, knots: Knots, coef0, shape: Shape, settings: FitSettings 
     size_w = np.array([settings.size_prior] * len(SIZE_NAMES) + [settings.lateral_prior] * len(LIMB_SEGMENTS)
                       + [settings.radius_prior * (1.0 if k in ("upper_arm", "forearm", "head") else settings.radius_relief)
                          for k in RADIUS_KINDS] + [settings.depth_prior])
+    elbow_pen, elbow_rhs = _elbow_prior(coef0, nf, nc, PARAM_COUNT, settings.elbow_prior)
     history = []
     seg = np.zeros(len(q), dtype=np.int64)
     r = np.zeros(len(q))
@@ -145,8 +168,8 @@ def fit(points, times, knots: Knots, coef0, shape: Shape, settings: FitSettings 
         x = np.concatenate([coef.T.reshape(-1), sizes])
         reg = sp.block_diag([pen, sp.diags(size_w)], format="csr")
         target = np.concatenate([np.zeros(nf * nc), prior])
-        a = a + reg
-        rhs = rhs + reg @ (x - target)
+        a = a + reg + elbow_pen
+        rhs = rhs + reg @ (x - target) + elbow_pen @ x - elbow_rhs
         diag = a.diagonal()
         a = a + sp.diags(settings.damping * diag + 1e-9)
         step = solve_banded_with_globals(a, rhs, nf, nc)
