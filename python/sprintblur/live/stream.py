@@ -126,6 +126,10 @@ class StreamJob:
             self._closed_upto = max(self._closed_upto, self._closed_upto_at(self._watermark))
             if self.background is None:
                 if self._watermark - self._t0_ns >= self.cfg.background_s * 1e9:
+                    # The frames due before the packet that completes the model close first, with
+                    # the ground plane, as they do when packets come one at a time: the frames do
+                    # not depend on how the packets were grouped.
+                    self._close_due(int(self._closed_upto_at(int(wm[-1]))))
                     self._learn_background()
                 else:
                     self._learner.reduce_before((self._watermark - self.late_ns - self._t0_ns) * 1e-9)
