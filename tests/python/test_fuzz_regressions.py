@@ -36,6 +36,8 @@ WHAT = {
                                     "ValueError",
     "bag_extra_field_count.bag": "a ROS 1 bag whose PointCloud2 'line' field has count 2 in one message: numpy's "
                                  "concatenate raised a ValueError naming no file",
+    "bag2_null_message_data": "a ROS 2 bag whose message row holds NULL data: TypeError converting None "
+                                  "to bytes in the CustomMsg decoder",
     "npy_bool_in_shape.npy": "an .npy header whose shape holds False, (False, 4, 5): a zero-size array that "
                              "numpy.zeros refused with TypeError",
 }

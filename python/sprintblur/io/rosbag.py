@@ -377,6 +377,8 @@ def iter_bag(path, *, topic=None, time_field=None, max_messages=None, limits=Non
             except errors as e:   # a damaged bag fails inside rosbags' reader (index, chunk, SQL errors)
                 raise ValueError(f"{path}: cannot read message {k} ({type(e).__name__}: {e})") from None
             where = f"{path}: message {k} on {conn.topic}"
+            if not isinstance(raw, (bytes, bytearray, memoryview)):   # a ROS 2 row whose data is NULL
+                raise ValueError(f"{where}: the message holds no data ({type(raw).__name__})")
             if _is_custom(conn.msgtype):
                 got = _custom_fast(raw, reader.is2)
                 if got is None:
