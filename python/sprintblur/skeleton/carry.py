@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from .fit import Fit, assign
-from .model import F, SEG, SEGMENTS
+from .model import F, SEGMENTS
 
 
 def _turn_about_y(v, angle):
@@ -46,5 +46,3 @@ def carry(result: Fit, points, times, to_times, segment=None):
         out[m] = origin_b + _turn_about_y(q[m] - origin_a, turn)
     return out if result.heading is None else result.heading.unstraighten(out, u)
 
-
-__all__ = ["carry", "SEG"]

@@ -56,7 +56,7 @@ def angles_of(fitted: Fit, t) -> dict:
     return {k: out[k] for k in ANGLE_NAMES}
 
 
-def confidence_of(fitted: Fit, sample_times, frame_of_sample, n_frames: int) -> np.ndarray:
+def confidence_of(fitted: Fit, frame_of_sample, n_frames: int) -> np.ndarray:
     """(n_frames, 15) in [0, 1): how many of the fit's points near their surface each joint's
     segments held in the frame and its two neighbours."""
     seg, r = fitted.segment, fitted.residual

@@ -256,7 +256,6 @@ def jacobian(shape: Shape, ps: Pose, values, q, seg_index):
         seg_index[body] == SEG["head"], 1.0, frac[body])
     sheet = seg_index == SEG["trunk"]
     gs[sheet, _FWD] = -np.einsum("ij,ij->i", normal[sheet], up_d[sheet])
-    ey = np.array([0.0, 1.0, 0.0])
     for seg in LIMB_SEGMENTS:
         m = seg_index == SEG[seg]
         if not m.any():
@@ -279,5 +278,4 @@ def jacobian(shape: Shape, ps: Pose, values, q, seg_index):
         if _KIND[seg] in SIZE_NAMES:
             gs[m, SIZE_NAMES.index(_KIND[seg])] = -np.einsum("ij,ij->i", nm, direction(v[m, F[seg]])) * s
         gs[m, _LAT0 + LIMB_SEGMENTS.index(seg)] = -nm[:, 1] * s
-    del ey
     return r, g, gs

@@ -135,6 +135,6 @@ def track_skeleton(source, times=None, *, stature=None, settings: FitSettings | 
     p, t = _check(p, t)
     fitted, t_ref, _, _, sample_frame = fit_skeleton(p, t, stature, settings or FitSettings())
     positions = joints_of(fitted, t_ref)
-    return Skeleton(JOINT_NAMES, t_ref, positions, confidence_of(fitted, None, sample_frame, len(t_ref)),
+    return Skeleton(JOINT_NAMES, t_ref, positions, confidence_of(fitted, sample_frame, len(t_ref)),
                     angles_of(fitted, t_ref), fitted.shape.stature, stature is not None,
                     {n: float(getattr(fitted.shape, n)) for n in SIZE_NAMES}, fitted)
