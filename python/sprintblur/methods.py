@@ -60,10 +60,14 @@ def deskewed_parameters(desk, config):
     below ``deskew_r_floor``; y_t, z_t come from the head track of the compensated frames."""
     speed = np.array([float(np.median(np.linalg.norm(u, axis=1))) if len(u) else 0.0 for u in desk.residual])
     r_t = np.maximum(config.r_scale * speed * config.frame_duration, config.deskew_r_floor)
-    cen = centroid_track(desk.frames)
-    head = head_track(desk.frames, cen, config.head_min_height, config.head_radius)
-    y_t, z_t = lateral_vertical_thresholds(head, config.smoothing_window, config.threshold_floor)
-    return r_t, y_t, z_t
+    return (r_t, *compensated_thresholds(desk.frames, config))
+
+
+def compensated_thresholds(frames, config):
+    """y_t, z_t of the proposed correction from the head track of frames already compensated."""
+    cen = centroid_track(frames)
+    head = head_track(frames, cen, config.head_min_height, config.head_radius)
+    return lateral_vertical_thresholds(head, config.smoothing_window, config.threshold_floor)
 
 
 def _output(frames, kept, w, idx, r_t=None, y_t=None, z_t=None, timings=None):
@@ -113,7 +117,7 @@ def _skeletal(w, idx, then_proposed: bool):
     from .skeleton.tracker import fit_skeleton
 
     t0 = time.perf_counter()
-    pts = [w.cleaned[i] for i in range(len(w.cleaned))]
+    pts = list(w.cleaned)
     tim = [t[m] for t, m in zip(w.times, w.masks)]
     count = np.array([len(p) for p in pts])
     frame = np.repeat(np.arange(len(pts)), count)
@@ -127,10 +131,7 @@ def _skeletal(w, idx, then_proposed: bool):
     if then_proposed:
         c = w.config
         t0 = time.perf_counter()
-        cen = centroid_track(out)
-        head = head_track(out, cen, c.head_min_height, c.head_radius)
-        y_t, z_t = lateral_vertical_thresholds(head, c.smoothing_window, c.threshold_floor)
-        params = (np.full(len(out), c.deskew_r_floor), y_t, z_t)
+        params = (np.full(len(out), c.deskew_r_floor), *compensated_thresholds(out, c))
         timings["estimate_deskewed"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         out = filters.correct_frames(out, *params, threads=c.threads)

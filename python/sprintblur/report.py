@@ -216,11 +216,8 @@ def write_report(out_dir, results: Mapping, show_frames: Optional[Sequence[int]]
         if sprint is not None:
             from .sprint.profile_output import write_profile_files
 
-            from .skeleton.output import write_analysis_skeleton
-
             (tmp / "sprint").mkdir()
             write_profile_files(tmp / "sprint", sprint)
-            write_analysis_skeleton(tmp / "sprint", sprint)
             pr = sprint.profile
             parts.insert(-1, "<h2>Sprint analysis</h2><p>" + html.escape(
                 f"MSS {pr['mss']:.2f} m/s, tau {pr['tau']:.2f} s, MAC {pr['mac']:.2f} m/s2") +

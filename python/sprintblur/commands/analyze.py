@@ -32,22 +32,8 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def _write(args, analysis) -> str:
-    """The profile and the skeleton's files, published together as one folder."""
-    import os
-
-    from ..io.atomic import output_folder
-    from ..skeleton.output import write_analysis_skeleton
-    from ..sprint.profile_output import write_profile_files
-
-    with output_folder(args.output, args.overwrite, [args.input], kind="sprint-profile") as tmp:
-        write_profile_files(tmp, analysis)
-        write_analysis_skeleton(tmp, analysis)
-    return os.fspath(args.output)
-
-
 def run(args) -> int:
-    from ..sprint import analyze_sprint
+    from ..sprint import analyze_sprint, write_profile
     from ..sprint.splits import parse_splits
     from .inputs import InputOptions
 
@@ -61,7 +47,7 @@ def run(args) -> int:
                        track_axes=opts.track_axes, extract=opts.extract, lane_box=opts.lane_box,
                        skeleton=not args.no_skeleton)
     skeleton = a.skeleton
-    out = _write(args, a)
+    out = write_profile(args.output, a, overwrite=args.overwrite, protect=[args.input])
     pr = a.profile
     for n in pr["notes"]:
         print(n)
@@ -78,7 +64,7 @@ def run(args) -> int:
     for u in pr["unresolved"]:
         print(f"not resolved: {u}")
     if skeleton is not None:
-        low = [n for n, c in zip(skeleton.joint_names, skeleton.confidence.mean(axis=0)) if c < 0.5]
+        low = skeleton.low_confidence_joints()
         print(f"skeleton: stature {skeleton.stature:.2f} m ({'given' if skeleton.stature_given else 'estimated'}), "
               f"{len(skeleton.times)} frames" + (f"; low confidence: {', '.join(low)}" if low else ""))
     print(f"profile written to {out}/index.html")

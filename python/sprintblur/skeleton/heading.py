@@ -21,9 +21,12 @@ class Heading:
         return self.knots.evaluate(self.coef[:, :1], np.atleast_1d(t))[:, 0]
 
     def _turn(self, p, t, sign: float):
+        """Points p (n, 3) or (n, J, 3) at times t (n,) turned about the track by sign x heading."""
+        p = np.asarray(p, dtype=np.float64)
         v = self.knots.evaluate(self.coef, np.atleast_1d(t))
-        a, c = sign * v[:, 0], v[:, 1:]
-        d = np.asarray(p, dtype=np.float64) - c
+        lead = (slice(None),) + (None,) * (p.ndim - 2)     # one heading a time, for all its points
+        a, c = sign * v[lead + (0,)], v[lead + (slice(1, None),)]
+        d = p - c
         ca, sa = np.cos(a), np.sin(a)
         out = d.copy()
         out[..., 0] = ca * d[..., 0] - sa * d[..., 1]
@@ -36,16 +39,6 @@ class Heading:
 
     def unstraighten(self, p, t):
         """Back to track axes: p (n, 3) or (n, J, 3) at times t (n,)."""
-        p = np.asarray(p, dtype=np.float64)
-        if p.ndim == 3:
-            v = self.knots.evaluate(self.coef, np.atleast_1d(t))
-            a, c = v[:, 0][:, None], v[:, None, 1:]
-            d = p - c
-            ca, sa = np.cos(a), np.sin(a)
-            out = d.copy()
-            out[..., 0] = ca * d[..., 0] - sa * d[..., 1]
-            out[..., 1] = sa * d[..., 0] + ca * d[..., 1]
-            return out + c
         return self._turn(p, t, 1.0)
 
 

@@ -97,6 +97,10 @@ class Skeleton:
         out = joints_of(self.fit, flat)
         return out[0] if tt.ndim == 0 else out
 
+    def low_confidence_joints(self, below: float = 0.5) -> list:
+        """The joints whose confidence over the run is on average below ``below`` (mostly unseen)."""
+        return [n for n, c in zip(self.joint_names, self.confidence.mean(axis=0)) if c < below]
+
     def angles_at(self, t) -> dict:
         return angles_of(self.fit, t)
 

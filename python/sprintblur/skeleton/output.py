@@ -111,7 +111,7 @@ def write_analysis_skeleton(folder, analysis) -> list:
     page = os.path.join(folder, "index.html")
     if os.path.exists(page):   # the profile's page gains the skeleton's section
         sk = analysis.skeleton
-        low = [n.replace("_", " ") for n, c in zip(sk.joint_names, sk.confidence.mean(axis=0)) if c < 0.5]
+        low = [n.replace("_", " ") for n in sk.low_confidence_joints()]
         section = ("<h2>Skeleton</h2><p>Stature {:.2f} m ({}); joints and confidence: <a href='skeleton.csv'>"
                    "skeleton.csv</a>, joint angles: <a href='angles.csv'>angles.csv</a>{}.</p>").format(
             sk.stature, "given" if sk.stature_given else "estimated from the points",

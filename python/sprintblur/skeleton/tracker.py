@@ -25,13 +25,17 @@ def frame_split(times, frame_s: float = FRAME_S):
     return k, t.min() + frame_s * (np.arange(n) + 0.5)
 
 
+def body_track(points, times, frame, t_ref):
+    """The whole body's track (deskew's) from the frames' centroids and point times."""
+    idx = [np.flatnonzero(frame == k) for k in range(len(t_ref))]
+    cen = np.array([points[i].mean(axis=0) if len(i) else np.full(3, np.nan) for i in idx])
+    return fit_body_track(cen, [times[i] for i in idx], "sprint", 3, 2), idx
+
+
 def compensated_frames(points, times, frame, t_ref):
     """Each frame's points with the whole body's motion taken out (all at the frame's time), and
     the body track."""
-    idx = [np.flatnonzero(frame == k) for k in range(len(t_ref))]
-    cen = np.array([points[i].mean(axis=0) if len(i) else np.full(3, np.nan) for i in idx])
-    tims = [times[i] for i in idx]
-    track = fit_body_track(cen, tims, "sprint", 3, 2)
+    track, idx = body_track(points, times, frame, t_ref)
     out = []
     for k, i in enumerate(idx):
         if len(i):
@@ -76,8 +80,7 @@ def fit_skeleton(points, times, stature=None, settings: FitSettings = FitSetting
     t = np.asarray(times, dtype=np.float64)
     if frame is None:
         frame, t_ref = frame_split(t)
-    _, track = compensated_frames(p, t, frame, t_ref)
-    heading = heading_of(track, t_ref, float(t.min()), float(t.max()))
+    heading = heading_of(body_track(p, t, frame, t_ref)[0], t_ref, float(t.min()), float(t.max()))
     p = heading.straighten(p, t)
     frames, track = compensated_frames(p, t, frame, t_ref)
     h = float(stature) if stature is not None else estimate_stature(frames)

@@ -97,13 +97,18 @@ velocity.csv, steps.csv, posture.csv.</p></body></html>"""
 
 
 def write_profile_files(folder, analysis) -> None:
-    """Write the profile's files (JSON, CSV, plots, HTML) into an existing folder being built."""
+    """Write the profile's files (JSON, CSV, plots, HTML) into an existing folder being built, and
+    the skeleton's where the analysis has one."""
     pr = _clean(analysis.profile)
     with open(os.path.join(folder, "profile.json"), "w") as fh:
         json.dump(pr, fh, indent=1)
     _tables(folder, pr)
     figures, left_out = write_figures(folder, analysis, pr)
     _html(folder, pr, figures, left_out)
+    if getattr(analysis, "skeleton", None) is not None:
+        from ..skeleton.output import write_analysis_skeleton
+
+        write_analysis_skeleton(folder, analysis)
 
 
 def write_profile(out_dir, analysis, *, overwrite: bool = False, protect=()) -> str:
