@@ -17,6 +17,10 @@ import sys
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 
+# Modules whose comparisons are mostly of numpy arrays (see _instrument_readers).
+ARRAY_MODULES = ("sprintblur.live.stream",)
+
+
 def _instrument_readers(atheris, family):
     """Coverage instrumentation of every function of sprintblur.io (and, for the network target,
     of the Livox SDK protocol and the live frame assembly), patched in place (the package is
@@ -26,6 +30,8 @@ def _instrument_readers(atheris, family):
     import pkgutil
 
     import sprintblur.io as pkg
+
+    from atheris.instrument_bytecode import patch_code
 
     seen = set()
     names = [f"sprintblur.io.{info.name}" for info in pkgutil.iter_modules(pkg.__path__)]
@@ -43,7 +49,12 @@ def _instrument_readers(atheris, family):
             for f in funcs:
                 if f.__module__ == mod.__name__ and id(f) not in seen:
                     seen.add(id(f))
-                    atheris.instrument_func(f)
+                    # Coverage only where the code compares numpy arrays: atheris keeps a reference
+                    # to every non-bool result of a comparison it traces, so each array compared
+                    # there stays alive (about 2 KB an input in the frame assembly; the campaign ran
+                    # out of memory after 849,161 inputs). Its ints and bytes are compared in the
+                    # protocol's parsers, traced in full.
+                    f.__code__ = patch_code(f.__code__, trace_dataflow=name not in ARRAY_MODULES)
 
 
 def _replay_each(family, seeds, paths):

@@ -332,3 +332,44 @@ def test_the_network_findings_are_taken(tmp_path):
     with pytest.raises(ValueError, match="beyond 2\\^62"):
         P.parse_data_packet(late)
     assert P.parse_data_packet(P.build_data_packet(2, 2**62, bytes(14 * 96))).timestamp_ns == 2**62
+
+
+_HELD_BY_INSTRUMENTATION = r"""
+import os, sys, tracemalloc
+sys.path.insert(0, sys.argv[1])
+import atheris  # noqa: F401  (the hooks the instrumented code calls)
+import fuzz, make_seeds, targets
+fuzz._instrument_readers(atheris, "net")
+make_seeds.main(sys.argv[2])
+seeds = [open(os.path.join(sys.argv[2], "net", f), "rb").read() for f in sorted(os.listdir(os.path.join(sys.argv[2], "net")))]
+t = targets.Target("net")
+for _ in range(3):
+    for s in seeds:
+        t(s)
+tracemalloc.start()
+before = tracemalloc.get_traced_memory()[0]
+for _ in range(20):
+    for s in seeds:
+        t(s)
+print(tracemalloc.get_traced_memory()[0] - before, 20 * len(seeds))
+t.close()
+"""
+
+
+def test_the_instrumented_network_target_holds_no_memory(tmp_path):
+    """The network target as the campaign instruments it keeps nothing from input to input: with
+    atheris tracing the frame assembly's comparisons of numpy arrays, every input left about 2 KB
+    alive (here about 110 KB an input; with coverage only there, under 0.5 KB) and a campaign ran
+    out of its 2 GB after 849,161 inputs."""
+    import subprocess
+    import sys
+
+    pytest.importorskip("atheris")
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    out = subprocess.run([sys.executable, "-c", _HELD_BY_INSTRUMENTATION, os.path.join(root, "fuzz"), str(tmp_path / "seeds")],
+                         capture_output=True, text=True, timeout=600,
+                         env=dict(os.environ, SPRINTBLUR_FUZZ_DIR=str(tmp_path / "scratch")))
+    assert out.returncode == 0, out.stderr[-3000:]
+    grown, inputs = map(int, out.stdout.split()[-2:])
+    assert inputs >= 20
+    assert grown < 2000 * inputs, f"{grown} bytes held after {inputs} inputs"
