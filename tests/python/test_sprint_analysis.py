@@ -217,6 +217,27 @@ def test_a_hidden_contact_is_placed_between_its_neighbours(rec):
     assert abs(td[j - 1] - rec.contacts[10, 2]) < 0.06 and abs(td[j + 1] - rec.contacts[12, 2]) < 0.06
 
 
+def test_feet_landing_near_the_midline_are_told_apart_by_their_alternation(rec):
+    # The low points drawn to 0.3 of their lateral offset and swayed 3 cm either side of the
+    # torso's line (a narrow-gait runner whose hips swing over the feet, as in the motion-capture
+    # runs): many contacts' points now lie on the other foot's side, or on both. Every contact
+    # is still found once, on its own foot; by the side alone, 24 were reported for 22.
+    from sprintblur.sprint.body_reference import body_reference
+    from sprintblur.sprint.steps import find_contacts
+
+    r = rec.labels == rec.LABELS.index("runner")
+    p, t = rec.points_track()[r].copy(), rec.times[r]
+    ref = body_reference(p, t)
+    low = p[:, 2] < 0.3
+    yc = np.interp(t[low], ref.frame_t, ref.frame_y)
+    p[low, 1] = yc + 0.3 * (p[low, 1] - yc) + 0.03 * np.sin(2 * np.pi * t[low] / 1.3)
+    cs = [c for c in find_contacts(p, t, ref.frame_t, ref.frame_y) if c["touchdown"] > 0.05]
+    tc = rec.contacts[rec.contacts[:, 2] > 0.05]
+    assert len(cs) == len(tc) and all(c["detected"] for c in cs)
+    assert [c["foot"] for c in cs] == ["left" if c[1] == 0 else "right" for c in tc]
+    assert np.max(np.abs([c["touchdown"] - k[2] for c, k in zip(cs, tc)])) < 0.06
+
+
 @pytest.mark.slow
 def test_a_leg_still_swinging_when_the_recording_ends_is_no_contact(rec):
     # Cut the recording just before and just after touchdowns once running (from the sixth

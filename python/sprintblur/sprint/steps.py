@@ -15,7 +15,10 @@ same forward in time; a foot that came in from the front (the first steps out of
 swept back onto its spot with its toes unseen) is down only once a point is seen at the
 band's rear. The times are the points' own (a point every few microseconds), not frames.
 Position: the median x of the band's points (a fixed part of the foot and shank, so step
-lengths carry no bias) and their median y.
+lengths carry no bias) and their median y. Which foot made each contact is decided over the
+whole sequence: the side its points lie on where that is clear, the feet's alternation where it
+is not (a runner whose feet land near the midline, hips swaying over them, leaves a contact's
+points on the other side of the torso's line, or on both).
 
 A candidate none of whose still points comes within ``FOOT_Z`` of the track, unless they span
 ``LONG_SPAN_S`` within the recording, is no contact (a leg late in its swing slows before it
@@ -57,6 +60,9 @@ FOOT_Z = 0.06         # m: a contact's lowest still point is below this (the foo
 LONG_SPAN_S = 0.12    # still points spanning this long (not cut by the recording's ends): a
                       # contact even with the foot unseen
 MIN_PERIOD_S = 0.15   # no two touchdowns closer (5 steps/s is about the fastest)
+LATERAL_M = 0.02      # m of a contact's lateral offset from the torso: one unit of evidence of
+                      # its side (the feet land 0.02-0.12 m either side)
+SAME_FOOT_COST = 2.0  # a pair of neighbouring contacts whose feet break the alternation
 
 
 def _still_mask(x, t):
@@ -204,12 +210,18 @@ def _sequence(cands: list) -> list:
     weak = [c for c in cands if c["span"] < MIN_SPAN_S]
     kept = []
     for c in strong:
-        # No two touchdowns within the shortest step period: of the two, the one with more points.
+        c = dict(c, lateral=c["y"] * c["n_points"], lateral_n=c["n_points"])
+        # No two touchdowns within the shortest step period: of the two, the one with more points
+        # (one contact seen either side of the torso's line: its points on both count for its side).
         if kept and c["touchdown"] - kept[-1]["touchdown"] < MIN_PERIOD_S:
-            if c["n_points"] > kept[-1]["n_points"]:
-                kept[-1] = c
+            a = kept[-1]
+            if c["n_points"] > a["n_points"]:
+                kept[-1], a = c, dict(a, lateral=a["lateral"] - c["lateral"], lateral_n=a["lateral_n"] - c["lateral_n"])
+            kept[-1]["lateral"] += a["lateral"]
+            kept[-1]["lateral_n"] += a["lateral_n"]
             continue
         kept.append(c)
+    kept = _label_feet(kept)
     out = []
     for c in kept:
         if out and out[-1]["foot"] == c["foot"]:
@@ -232,6 +244,43 @@ def _sequence(cands: list) -> list:
                 w = max(near, key=lambda w: w["n_points"])
                 out = out + [w] if sign > 0 else [w] + out
     return out
+
+
+def _label_feet(contacts: list) -> list:
+    """Which foot made each contact: the side of the torso its points lie on, where that is
+    clear, and the alternation of the feet where it is not (a runner whose feet land near the
+    midline puts a foot's points either side of the torso's line). The labels minimise, over
+    the sequence (dynamic programming), a cost of LATERAL_M-scaled lateral evidence against a
+    label plus SAME_FOOT_COST for each pair of neighbours that breaks the alternation the time
+    between them implies (one step period: the other foot; two: the same foot, one unseen)."""
+    n = len(contacts)
+    if n < 2:
+        return contacts
+    td = np.array([c["touchdown"] for c in contacts])
+    gaps = np.diff(td)
+    lat = np.array([c["lateral"] / max(c["lateral_n"], 1) for c in contacts])
+    # Cost of calling contact i left (0) or right (1).
+    emit = np.stack([np.maximum(-lat, 0.0), np.maximum(lat, 0.0)], axis=1) / LATERAL_M
+    same_expected = np.zeros(n - 1, bool)
+    for i, g in enumerate(gaps):
+        near = gaps[max(0, i - 3):i + 4]
+        period = float(np.median(near[near < 1.6 * np.median(near)]))
+        same_expected[i] = (max(int(round(g / period)) - 1, 0)) % 2 == 1
+    cost = emit[0].copy()
+    back = np.zeros((n, 2), np.int64)
+    for i in range(1, n):
+        new = np.empty(2)
+        for lab in (0, 1):
+            trans = [cost[prev] + SAME_FOOT_COST * ((prev == lab) != same_expected[i - 1]) for prev in (0, 1)]
+            back[i, lab] = int(np.argmin(trans))
+            new[lab] = min(trans) + emit[i, lab]
+        cost = new
+    labels = [int(np.argmin(cost))]
+    for i in range(n - 1, 0, -1):
+        labels.append(int(back[i, labels[-1]]))
+    labels.reverse()
+    return [{**{k: v for k, v in c.items() if k not in ("lateral", "lateral_n")}, "foot": ("left", "right")[lab]}
+            for c, lab in zip(contacts, labels)]
 
 
 def _fill_gaps(contacts: list, distance=None) -> list:
