@@ -186,7 +186,10 @@ def test_skeleton_method_beats_deskew_on_the_true_surface():
 
 
 @pytest.mark.slow
-def test_toe_offs_from_the_feet_are_nearer_the_truth_than_the_points():
+def test_contact_ends_from_the_feet_are_nearer_the_truth_than_the_points():
+    # The default run: toe-offs from the fitted toes (0.008 s median error measured, the points
+    # alone 0.035 s, reading the foot's last still points before the toes leave), touchdowns from
+    # the middle of the foot where it agrees with the points (0.004 s median, 0.011 s alone).
     from sprintblur.sim.recording import default_recording
     from sprintblur.sprint import analyze_sprint
 
@@ -195,20 +198,24 @@ def test_toe_offs_from_the_feet_are_nearer_the_truth_than_the_points():
     for use in (False, True):
         a = analyze_sprint(rec, skeleton=use)
         o = a.profile["time_origin"]
-        err = []
+        td_err, to_err = [], []
         for s in a.profile["steps"]:
-            if not (s.get("detected", True) and s.get("resolved")):
+            if not s.get("detected", True) or s["touchdown"] + o < 0.05:
                 continue
             truth = rec.contacts[rec.contacts[:, 1] == (0 if s["foot"] == "left" else 1)]
             j = int(np.argmin(np.abs(truth[:, 2] - (s["touchdown"] + o))))
-            err.append(abs(s["toe_off"] + o - truth[j, 3]))
-        errors[use] = np.median(err)
+            td_err.append(abs(s["touchdown"] + o - truth[j, 2]))
+            if s.get("resolved") or s.get("toe_off_source") == "skeleton":
+                to_err.append(abs(s["toe_off"] + o - truth[j, 3]))
+        errors[use] = (np.median(td_err), np.median(to_err), np.max(td_err))
         if use:
-            sources = {s["toe_off_source"] for s in a.profile["steps"]}
-            assert sources <= {"points", "skeleton"} and "skeleton" in sources
-            assert {s["touchdown_source"] for s in a.profile["steps"]} == {"points"}
+            for key in ("touchdown_source", "toe_off_source"):
+                sources = [s[key] for s in a.profile["steps"] if s.get("detected", True)]
+                assert set(sources) <= {"points", "skeleton"} and sources.count("skeleton") > len(sources) / 2
             assert a.skeleton is not None
-    assert errors[True] < errors[False]
+    assert errors[True][0] < 0.7 * errors[False][0] and errors[True][0] <= 0.010
+    assert errors[True][1] < 0.5 * errors[False][1] and errors[True][1] <= 0.015
+    assert errors[True][2] <= errors[False][2] + 1e-9        # no touchdown worse than the points' worst
 
 
 def test_elbow_prior_is_the_gradient_of_its_penalty():

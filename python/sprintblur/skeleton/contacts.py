@@ -1,38 +1,79 @@
-"""Toe-off from the skeleton's feet: the last moment, near the toe-off the points gave, at which
-the fitted toe is still on the track. The points' own detector reads the foot's last still
-points, which leave before the toe does (about 35 ms early on the simulated runs); the fitted
-foot turns about the toe until it lifts."""
+"""Touchdown and toe-off from the skeleton's feet.
+
+A foot on the track stands still while the body runs on; a swinging foot moves at up to twice
+the body's speed. The fitted foot's forward speed, relative to the body's, dips through each
+stance, and the moments it crosses a share of the body's speed on either side of the dip are
+the contact's ends. The splines cannot stop a foot dead, so the fitted foot slows before it
+lands and speeds up before it lifts: each end is read where its own part of the foot has gone
+furthest from the sprint's stance (touchdown: the middle of the foot, slowed to
+``TOUCHDOWN_SHARE`` of the body's speed; toe-off: the toes, at ``TOE_OFF_SHARE``). The shares
+were chosen on the default simulated run and checked on the others (statures, speeds, motion
+capture; ``docs/skeleton.md``).
+
+The points' detector (``sprint.steps``) finds the contacts and which foot made each; the feet
+only move their ends. The skeleton's touchdown replaces the points' one only where the two
+agree within ``AGREE_S``: out of the blocks, with the body still slow, the fitted foot slows
+long before it lands and the points' touchdown, from the foot seen arriving, is the better one.
+"""
 from __future__ import annotations
 
 import numpy as np
 
 from .joints import Skeleton
-from .model import RADIUS_KINDS
+from .model import F
 
-WINDOW_S = 0.06        # searched either side of the points' toe-off
-CLEARANCE_M = 0.03     # the toe's surface this near the track is on it
+TOUCHDOWN_SHARE = 0.4   # of the body's forward speed: the middle of the foot slower than this is down
+TOE_OFF_SHARE = 0.5     # the toes faster than this have left
+AGREE_S = 0.02          # the skeleton's touchdown within this of the points' one: taken
+SEARCH_S = 0.15         # searched before the points' touchdown and after their toe-off
 STEP_S = 0.001
 MIN_CONTACT_S = 0.02
 
 
-def refine_toe_offs(skeleton: Skeleton, contacts: list) -> list:
-    """The contacts (recording time, as ``sprint.steps.find_contacts`` gives them) with each
-    resolved toe-off taken from the skeleton's toe where the toe is seen on the track in the
-    window; ``toe_off_source`` says which ("skeleton" or "points"), ``touchdown_source`` "points"."""
+def contact_ends(fitted, foot: str, touchdown: float, toe_off: float):
+    """(touchdown, toe-off) of one contact of ``foot`` ("left" / "right") from the fitted
+    feet, searched around the points' (touchdown, toe-off) (recording seconds); None for an end
+    the feet do not show (the stance runs past what was fitted, or the foot never slows)."""
+    t_lo = fitted.knots.start
+    t_hi = fitted.knots.start + fitted.knots.spacing * fitted.knots.intervals
+    ts = np.arange(max(touchdown - SEARCH_S, t_lo), min(toe_off + SEARCH_S, t_hi), STEP_S)
+    stance = np.flatnonzero((ts >= touchdown) & (ts <= toe_off))
+    if ts.size < 3 or stance.size == 0:
+        return None, None
+    ps = fitted.pose(ts)
+    tag = foot[0]
+    ankle, toe = ps.seg_start[f"foot_{tag}"][:, 0], ps.seg_end[f"foot_{tag}"][:, 0]
+    body = fitted.values(ts, derivative=True)[:, F["pelvis_x"]]
+    mid_v = np.gradient(0.5 * (ankle + toe), ts)
+    toe_v = np.gradient(toe, ts)
+    k = int(stance[np.argmin(mid_v[stance])])
+    td = to = None
+    down = mid_v < TOUCHDOWN_SHARE * body
+    if down[k]:
+        before = np.flatnonzero(~down[:k])
+        if before.size:                 # the foot was seen moving before it landed
+            td = float(ts[before[-1] + 1])
+    lifted = toe_v > TOE_OFF_SHARE * body
+    after = np.flatnonzero(lifted[k:])
+    if after.size and not lifted[k]:
+        to = float(ts[k + after[0]])
+    return td, to
+
+
+def refine_contacts(skeleton: Skeleton, contacts: list) -> list:
+    """The contacts (recording time, as ``sprint.steps.find_contacts`` gives them) with their
+    ends taken from the skeleton's feet where the feet show them: each toe-off the feet give,
+    each touchdown that agrees with the points' within ``AGREE_S``. ``touchdown_source`` and
+    ``toe_off_source`` say which ("skeleton" or "points")."""
     f = skeleton.fit
-    t_lo = f.knots.start
-    t_hi = f.knots.start + f.knots.spacing * f.knots.intervals
-    radius = f.shape.radius["foot"][1] + f.shape.radius_offset[RADIUS_KINDS.index("foot")]
     out = []
     for c in contacts:
         c = dict(c, touchdown_source="points", toe_off_source="points")
-        if c.get("resolved") and c.get("foot") in ("left", "right"):
-            ts = np.arange(max(c["toe_off"] - WINDOW_S, t_lo), min(c["toe_off"] + WINDOW_S, t_hi), STEP_S)
-            if ts.size:
-                toe = f.pose(ts).seg_end[f"foot_{c['foot'][0]}"]
-                on = np.flatnonzero(toe[:, 2] - radius < CLEARANCE_M)
-                if on.size and on[-1] < ts.size - 1 and ts[on[-1]] >= c["touchdown"] + MIN_CONTACT_S:
-                    c["toe_off"] = float(ts[on[-1]])
-                    c["toe_off_source"] = "skeleton"
+        if c.get("detected", True) and c.get("foot") in ("left", "right"):
+            td, to = contact_ends(f, c["foot"], c["touchdown"], c["toe_off"])
+            if td is not None and abs(td - c["touchdown"]) <= AGREE_S:
+                c["touchdown"], c["touchdown_source"] = td, "skeleton"
+            if to is not None and to >= c["touchdown"] + MIN_CONTACT_S:
+                c["toe_off"], c["toe_off_source"] = to, "skeleton"
         out.append(c)
     return out

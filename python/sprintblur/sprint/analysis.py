@@ -92,10 +92,10 @@ def analyze_sprint(source, times=None, *, body_mass=None, stature=None, splits=D
     sk = None
     if skeleton:
         from ..skeleton import track_skeleton
-        from ..skeleton.contacts import refine_toe_offs
+        from ..skeleton.contacts import refine_contacts
 
         sk = track_skeleton(p, t, stature=stature)
-        contacts = refine_toe_offs(sk, contacts)
+        contacts = refine_contacts(sk, contacts)
     rows = step_table(contacts)
     t_mid = 0.5 * (max(fit.t0, t_rec0) + float(t.max()))
     halves = summarise_steps(rows, t_mid)
