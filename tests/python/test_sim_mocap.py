@@ -123,3 +123,29 @@ def test_the_smallest_turns_take_each_vector_onto_the_other():
                                d / np.linalg.norm(d, axis=1, keepdims=True), atol=1e-12)
     np.testing.assert_allclose(r @ np.swapaxes(r, 1, 2), np.broadcast_to(np.eye(3), r.shape), atol=1e-12)
     np.testing.assert_allclose(np.linalg.det(r), 1.0, atol=1e-12)
+
+
+@pytest.mark.slow
+def test_the_steps_of_a_motion_capture_run_keep_their_feet():
+    # 09_07: the clip's feet land near the midline and its steps are uneven (0.18 s and 0.27 s
+    # in turn), so many contacts' points lie on the other foot's side of the torso's line. Each
+    # contact the analysis reports is a true one on its own foot; at most one is placed between
+    # its neighbours, none is doubled (by the side alone: 26 steps for 23, four of them placed,
+    # two on the wrong foot). Two touchdowns are still off by more than 0.06 s (docs/results.md).
+    from sprintblur.sprint import analyze_sprint
+
+    rec = simulate(SimConfig(motion=str(shared_file("mocap", "09_07.bvh"))), cache=True)
+    a = analyze_sprint(rec)
+    o = a.profile["time_origin"]
+    steps = [s for s in a.profile["steps"] if s["touchdown"] + o > 0.05]
+    tc = rec.contacts[rec.contacts[:, 2] > 0.05]
+    assert sum(not s["detected"] for s in steps) <= 1
+    matched = set()
+    for s in steps:
+        if not s["detected"]:
+            continue
+        j = int(np.argmin(np.abs(tc[:, 2] - (s["touchdown"] + o))))
+        assert s["foot"] == ("left" if tc[j, 1] == 0 else "right"), s["touchdown"] + o
+        if abs(tc[j, 2] - (s["touchdown"] + o)) < 0.06:
+            matched.add(j)
+    assert len(matched) >= len(tc) - 2 and len(steps) <= len(tc)

@@ -238,6 +238,32 @@ def test_feet_landing_near_the_midline_are_told_apart_by_their_alternation(rec):
     assert np.max(np.abs([c["touchdown"] - k[2] for c, k in zip(cs, tc)])) < 0.06
 
 
+def test_an_uneven_gait_keeps_its_feet_alternating():
+    # Steps of 0.17 s and 0.28 s in turn (a capture's uneven gait), the feet landing near the
+    # torso's line: one contact seen on both sides of it (two candidates 30 ms apart, their
+    # points' sides nearly cancelling), one whose points lie just on the wrong side. Every
+    # contact once, the feet alternating. (With the median step as the period, 0.17 s, each
+    # 0.28 s step looked like two, and the labels followed.)
+    from sprintblur.sprint.steps import _sequence
+
+    td = np.cumsum([0.3] + [0.17, 0.28] * 6)
+    cands = []
+    for i, t0 in enumerate(td):
+        foot, y = ("left", 0.015) if i % 2 == 0 else ("right", -0.015)
+        if i == 5:
+            foot, y = "left", 0.004                     # a right contact's points just left of the line
+        c = {"touchdown": t0, "toe_off": t0 + 0.1, "x": 2.0 * i, "y": y, "foot": foot, "n_points": 40,
+             "span": 0.12, "resolved": True, "detected": True}
+        if i == 3:                                      # one right contact, seen either side
+            cands.append(dict(c, foot="left", y=0.028, n_points=23))
+            c = dict(c, touchdown=t0 + 0.03, y=-0.019, n_points=29)
+        cands.append(c)
+    out = _sequence(cands)
+    assert len(out) == len(td)
+    assert [c["foot"] for c in out] == ["left", "right"] * (len(td) // 2) + ["left"] * (len(td) % 2)
+    assert all("lateral" not in c for c in out)
+
+
 @pytest.mark.slow
 def test_a_leg_still_swinging_when_the_recording_ends_is_no_contact(rec):
     # Cut the recording just before and just after touchdowns once running (from the sixth

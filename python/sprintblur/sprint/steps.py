@@ -215,10 +215,8 @@ def _sequence(cands: list) -> list:
         # (one contact seen either side of the torso's line: its points on both count for its side).
         if kept and c["touchdown"] - kept[-1]["touchdown"] < MIN_PERIOD_S:
             a = kept[-1]
-            if c["n_points"] > a["n_points"]:
-                kept[-1], a = c, dict(a, lateral=a["lateral"] - c["lateral"], lateral_n=a["lateral_n"] - c["lateral_n"])
-            kept[-1]["lateral"] += a["lateral"]
-            kept[-1]["lateral_n"] += a["lateral_n"]
+            keep = c if c["n_points"] > a["n_points"] else a
+            kept[-1] = dict(keep, lateral=a["lateral"] + c["lateral"], lateral_n=a["lateral_n"] + c["lateral_n"])
             continue
         kept.append(c)
     kept = _label_feet(kept)
@@ -263,8 +261,11 @@ def _label_feet(contacts: list) -> list:
     emit = np.stack([np.maximum(-lat, 0.0), np.maximum(lat, 0.0)], axis=1) / LATERAL_M
     same_expected = np.zeros(n - 1, bool)
     for i, g in enumerate(gaps):
+        # The step period as half the stride around: a runner's left-to-right and right-to-left
+        # steps can differ by half (a limp, a capture's uneven gait); their sum does not.
         near = gaps[max(0, i - 3):i + 4]
-        period = float(np.median(near[near < 1.6 * np.median(near)]))
+        halves = 0.5 * (near[:-1] + near[1:]) if len(near) > 1 else near
+        period = float(np.median(halves[halves < 1.6 * np.median(halves)]))
         same_expected[i] = (max(int(round(g / period)) - 1, 0)) % 2 == 1
     cost = emit[0].copy()
     back = np.zeros((n, 2), np.int64)
