@@ -52,6 +52,34 @@ def true_angles(truth) -> dict:
     return out
 
 
+def contact_errors(rec, sk) -> dict:
+    """Median and worst |error| (s) of touchdowns and toe-offs against the truth, of the points'
+    detector alone and with the ends read from the skeleton's feet, over the contacts the points
+    found (detected, touchdown within 0.06 s of a true one after the start)."""
+    from sprintblur.runner_points import runner_points
+    from sprintblur.skeleton.contacts import refine_contacts
+    from sprintblur.sprint.body_reference import body_reference
+    from sprintblur.sprint.steps import find_contacts
+
+    p, t, _ = runner_points(rec, None, None, False, True, None)
+    ref = body_reference(p, t)
+    points = find_contacts(p, t, ref.frame_t, ref.frame_y)
+    tc = rec.contacts[rec.contacts[:, 2] > 0.05]
+    out = {}
+    for label, cs in (("points", points), ("feet", refine_contacts(sk, points))):
+        td, to = [], []
+        for c in cs:
+            j = int(np.argmin(np.abs(tc[:, 2] - c["touchdown"])))
+            if not c["detected"] or abs(tc[j, 2] - c["touchdown"]) >= 0.06:
+                continue
+            td.append(abs(c["touchdown"] - tc[j, 2]))
+            if c["resolved"] or c.get("toe_off_source") == "skeleton":
+                to.append(abs(c["toe_off"] - tc[j, 3]))
+        out[label] = {"touchdown": [float(np.median(td)), float(np.max(td))],
+                      "toe_off": [float(np.median(to)), float(np.max(to))], "contacts": len(td)}
+    return out
+
+
 def evaluate(name: str, overrides: dict) -> dict:
     rec = simulate(SimConfig().with_overrides(**overrides), cache=True)
     st = run_study(rec, selection="extraction", methods=["proposed", "deskew", "deskew+proposed", "skeleton", "skeleton+proposed"],
@@ -77,6 +105,7 @@ def evaluate(name: str, overrides: dict) -> dict:
         "geometry": geo, "skeleton_over_proposed": geo["skeleton"]["all"] / geo["proposed"]["all"],
         "skeleton_proposed_over_proposed": geo["skeleton+proposed"]["all"] / geo["proposed"]["all"],
         "stature": [sk.stature, rec.config.height], "cpu_ms_per_frame": 1000.0 * cpu / len(sk.times),
+        "contacts": contact_errors(rec, sk),
     }
 
 
@@ -100,6 +129,12 @@ def main():
               f"hip {r['angle_rmse']['hip_flexion_left'][0]:.1f} / {r['angle_rmse']['hip_flexion_left'][1]:.1f}, "
               f"trunk {r['angle_rmse']['trunk_lean'][0]:.1f} / {r['angle_rmse']['trunk_lean'][1]:.1f}; "
               f"{r['cpu_ms_per_frame']:.0f} ms a frame", flush=True)
+        c = r["contacts"]
+        print(f"{'':14s} contacts (median / worst s): touchdown points {c['points']['touchdown'][0]:.3f} / "
+              f"{c['points']['touchdown'][1]:.3f}, with the feet {c['feet']['touchdown'][0]:.3f} / "
+              f"{c['feet']['touchdown'][1]:.3f}; toe-off points {c['points']['toe_off'][0]:.3f} / "
+              f"{c['points']['toe_off'][1]:.3f}, with the feet {c['feet']['toe_off'][0]:.3f} / "
+              f"{c['feet']['toe_off'][1]:.3f}", flush=True)
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(rows, fh, indent=1)
