@@ -52,15 +52,21 @@ def test_contacts_alternate_and_the_planted_foot_holds(name):
     assert 18 <= len(c["touchdown"]) <= 30
     assert (np.diff(c["foot"]) != 0).all()                # left, right, left, ...
     assert (c["toe_off"] > c["touchdown"]).all() and (np.diff(c["touchdown"]) > 0.1).all()
-    late = c["touchdown"] > 2.0                           # at speed: the sprint's contact time
-    assert np.all(np.abs((c["toe_off"] - c["touchdown"])[late] - 0.105) < 0.03)
+    late = c["touchdown"] > 2.0                           # at speed: no longer than the sprint's contact time
+    ct = (c["toe_off"] - c["touchdown"])[late]
+    assert np.all((ct > 0.03) & (ct < 0.105 + 0.01))
     for i in np.flatnonzero(late)[:4]:
-        tt = np.linspace(c["touchdown"][i], c["toe_off"][i], 15)
+        # The truth's contact is the posed foot's: its lowest sole point stays on the track
+        # (within 2 cm of the lowest it has been) up to the toe-off, and has left it 5 ms later.
+        # The ball of the foot holds its place meanwhile, while the body runs on.
+        tt = np.append(np.linspace(c["touchdown"][i], c["toe_off"][i] - 1e-3, 15), c["toe_off"][i] + 0.005)
         rot, pos = kin.pose(tt)
         f = SEGMENT_INDEX["foot_l" if c["foot"][i] == 0 else "foot_r"]
-        ball = seg._ball(rot, pos, f)
-        # The body runs about a metre during a contact; the ball of the foot moves far less.
-        assert abs(ball[-1, 0] - ball[0, 0]) < 0.3 and ball[:, 2].min() < 0.05   # (a capture's two feet differ)
+        low = (np.einsum("mij,kj->mki", rot[:, f], body.sole_points) + pos[:, f][:, None])[..., 2].min(axis=1)
+        assert np.all(low[:-1] <= np.minimum.accumulate(low[:-1]) + 0.02) and low[-1] > low.min() + 0.02
+        ball = seg._ball(rot[:-1], pos[:-1], f)
+        run = seg.distance(tt[-2]) - seg.distance(tt[0])
+        assert abs(ball[-1, 0] - ball[0, 0]) < 0.25 * run
     # Every body point stays within the caster's speed bound (sampled every 0.5 ms).
     t = np.arange(0.5, 5.0, 0.0005)
     rot, pos = kin.pose(t)

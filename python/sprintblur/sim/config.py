@@ -12,6 +12,8 @@ from .sensor import SensorParams
 
 # Bump when the simulation's output for the same parameters changes.
 SIM_VERSION = 1
+# A file-driven run's truth (sim.mocap); 2: toe-off where the posed foot leaves the track.
+MOTION_TRUTH_VERSION = 2
 FRAME_DURATION_S = 0.05
 
 # ---- Which models the simulator uses -----------------------------------------------------
@@ -198,7 +200,10 @@ class SimConfig:
         return self.scan
 
     def key(self) -> str:
-        blob = json.dumps({"version": SIM_VERSION, "config": self.to_dict()}, sort_keys=True)
+        what = {"version": SIM_VERSION, "config": self.to_dict()}
+        if self.motion is not None:     # a file-driven run's key follows how its truth is made
+            what["motion_truth"] = MOTION_TRUTH_VERSION
+        blob = json.dumps(what, sort_keys=True)
         return hashlib.sha256(blob.encode()).hexdigest()[:20]
 
     def with_overrides(self, **kw) -> "SimConfig":

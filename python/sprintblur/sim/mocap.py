@@ -381,8 +381,8 @@ class MocapKinematics(SprintKinematics):
             return {"index": np.zeros(0, np.int64), "foot": np.zeros(0, np.int8), "touchdown": empty,
                     "toe_off": empty, "position": np.zeros((0, 3))}
         td = np.array([r[0] for r in rows])
-        to = np.array([r[1] for r in rows])
         foot = np.array([r[2] for r in rows], np.int8)
+        to = self._lift_off(td, np.array([r[1] for r in rows]), foot)
         rot, pos = self.pose(0.5 * (td + to))
         position = np.empty((len(rows), 3))
         for i, f in enumerate(foot):
@@ -391,6 +391,22 @@ class MocapKinematics(SprintKinematics):
             position[i] = v[np.argmin(v[:, 2])]
         return {"index": np.arange(len(rows), dtype=np.int64), "foot": foot, "touchdown": td, "toe_off": to,
                 "position": position}
+
+    def _lift_off(self, td, to, foot, step_s: float = 0.0005):
+        """Each contact's toe-off as the posed body has it: the first moment of the stance at
+        which the foot's lowest sole point is ``CONTACT_M`` above the lowest it has been since touchdown. A
+        clip's stance played at sprint speed can outrun the leg: late in it the planted leg is at
+        full reach and the foot leaves the track before the stance's phase ends."""
+        out = to.copy()
+        for i in range(len(td)):
+            ts = np.arange(td[i], to[i] + step_s / 2, step_s)
+            rot, pos = self.pose(ts)
+            s = SEGMENT_INDEX["foot_l" if foot[i] == 0 else "foot_r"]
+            low = (np.einsum("mij,kj->mki", rot[:, s], self.body.sole_points) + pos[:, s][:, None])[..., 2].min(axis=1)
+            up = np.flatnonzero(low > np.minimum.accumulate(low) + CONTACT_M)
+            if up.size:
+                out[i] = ts[up[0]]
+        return out
 
     def reference_position(self, t):
         t = np.atleast_1d(np.asarray(t, dtype=float))
