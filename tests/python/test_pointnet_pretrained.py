@@ -108,6 +108,10 @@ def test_fine_tuning_from_the_shared_network_runs_and_resumes(tmp_path):
     assert meta["arch"] == "pointnet" and meta["input_columns"] == [0, 2, 1]
     model, classes = load_model(tmp_path / "w.pt")
     assert model.input_columns == (0, 2, 1) and len(classes) == 40 and model.input_points == 256
+    # The checkpoint itself, read as weights, keeps the column order too (it read z as y before:
+    # 4 % on single views of the test split).
+    model, _ = load_model(tmp_path / "run" / "best.pt")
+    assert model.input_columns == (0, 2, 1)
     result = classify([np.random.default_rng(0).normal(0, 0.3, (500, 3))], weights=tmp_path / "w.pt", repeats=2)
     assert result.probs.shape == (1, 40) and abs(result.probs.sum() - 1.0) < 1e-5
     with pytest.raises(ValueError, match="needs arch='pointnet'"):

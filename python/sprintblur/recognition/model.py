@@ -100,9 +100,12 @@ def network_of(ck: dict, path, n_classes: int):
     if arch == "pointnet2_ssg":
         return PointNet2SSG(num_classes=n_classes, centers=_centers_of(ck, path))
     if arch == "pointnet":
-        from .pointnet import PointNet
+        from .pointnet import PRETRAINED_UP_COLUMNS, PointNet
 
-        cols = ck.get("input_columns", (0, 1, 2))
+        # A training checkpoint says how it was started, not its column order: one started from
+        # the shared network keeps that network's (y up), as export_weights writes it.
+        started_from_shared = isinstance(ck.get("config"), dict) and bool(ck["config"].get("init_from"))
+        cols = ck.get("input_columns", PRETRAINED_UP_COLUMNS if started_from_shared else (0, 1, 2))
         if not isinstance(cols, (list, tuple)) or sorted(cols) != [0, 1, 2]:
             raise ValueError(f"{path}: 'input_columns' must order the columns 0, 1, 2, got {cols!r}"[:300])
         return PointNet(n_classes=n_classes, input_columns=tuple(cols))
