@@ -400,9 +400,7 @@ class MocapKinematics(SprintKinematics):
         out = to.copy()
         for i in range(len(td)):
             ts = np.arange(td[i], to[i] + step_s / 2, step_s)
-            rot, pos = self.pose(ts)
-            s = SEGMENT_INDEX["foot_l" if foot[i] == 0 else "foot_r"]
-            low = (np.einsum("mij,kj->mki", rot[:, s], self.body.sole_points) + pos[:, s][:, None])[..., 2].min(axis=1)
+            low = self._sole_heights(*self.pose(ts))[:, foot[i]]
             up = np.flatnonzero(low > np.minimum.accumulate(low) + CONTACT_M)
             if up.size:
                 out[i] = ts[up[0]]

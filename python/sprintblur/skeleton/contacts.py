@@ -34,9 +34,7 @@ def contact_ends(fitted, foot: str, touchdown: float, toe_off: float):
     """(touchdown, toe-off) of one contact of ``foot`` ("left" / "right") from the fitted
     feet, searched around the points' (touchdown, toe-off) (recording seconds); None for an end
     the feet do not show (the stance runs past what was fitted, or the foot never slows)."""
-    t_lo = fitted.knots.start
-    t_hi = fitted.knots.start + fitted.knots.spacing * fitted.knots.intervals
-    ts = np.arange(max(touchdown - SEARCH_S, t_lo), min(toe_off + SEARCH_S, t_hi), STEP_S)
+    ts = np.arange(max(touchdown - SEARCH_S, fitted.knots.start), min(toe_off + SEARCH_S, fitted.knots.end), STEP_S)
     stance = np.flatnonzero((ts >= touchdown) & (ts <= toe_off))
     if ts.size < 3 or stance.size == 0:
         return None, None

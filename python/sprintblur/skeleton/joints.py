@@ -91,7 +91,7 @@ class Skeleton:
         """(15, 3) joint centres at time t (or (n, 15, 3) for n times) within the run."""
         tt = np.asarray(t, dtype=np.float64)
         flat = np.atleast_1d(tt)
-        lo, hi = self.fit.knots.start, self.fit.knots.start + self.fit.knots.spacing * self.fit.knots.intervals
+        lo, hi = self.fit.knots.start, self.fit.knots.end
         if not np.isfinite(flat).all() or flat.min() < lo - 1e-9 or flat.max() > hi + 1e-9:
             raise ValueError(f"skeleton times must be within the run, {lo:.3f} to {hi:.3f} s")
         out = joints_of(self.fit, flat)

@@ -28,6 +28,11 @@ class Knots:
     def count(self) -> int:
         return self.intervals + 3
 
+    @property
+    def end(self) -> float:
+        """The span's last time."""
+        return self.start + self.spacing * self.intervals
+
     def basis(self, t):
         """(first coefficient index (n,), weights (n, 4)) at times t; clamped to the span."""
         u = (np.asarray(t, dtype=np.float64) - self.start) / self.spacing

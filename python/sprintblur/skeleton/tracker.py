@@ -53,7 +53,7 @@ def initial_coefficients(knots: Knots, vals, t_ref, track, frames):
     coef[:, 3:] = knots.fit(t_ref, vals[:, 3:], smooth=1e-2)
     body = np.array([track.position(k, [t_ref[k]])[0] for k in range(len(t_ref))])
     offset = vals[:, :3] - body
-    ts = np.arange(knots.start, knots.start + knots.spacing * knots.intervals + 1e-9, 0.005)
+    ts = np.arange(knots.start, knots.end + 1e-9, 0.005)
     k_of = np.clip(np.searchsorted(t_ref, ts) - 1, 0, len(t_ref) - 1)
     dense = np.array([track.position(k, [s])[0] for k, s in zip(k_of, ts)])
     dense += np.stack([np.interp(ts, t_ref, offset[:, j]) for j in range(3)], axis=1)

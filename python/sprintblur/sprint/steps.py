@@ -208,18 +208,19 @@ def _sequence(cands: list) -> list:
     follow each other, the other foot's best weak candidate between them."""
     strong = sorted((c for c in cands if c["span"] >= MIN_SPAN_S), key=lambda c: c["touchdown"])
     weak = [c for c in cands if c["span"] < MIN_SPAN_S]
-    kept = []
+    kept, side = [], []           # side: (sum of lateral offset x points, points) of each kept one
     for c in strong:
-        c = dict(c, lateral=c["y"] * c["n_points"], lateral_n=c["n_points"])
         # No two touchdowns within the shortest step period: of the two, the one with more points
         # (one contact seen either side of the torso's line: its points on both count for its side).
+        here = (c["y"] * c["n_points"], c["n_points"])
         if kept and c["touchdown"] - kept[-1]["touchdown"] < MIN_PERIOD_S:
-            a = kept[-1]
-            keep = c if c["n_points"] > a["n_points"] else a
-            kept[-1] = dict(keep, lateral=a["lateral"] + c["lateral"], lateral_n=a["lateral_n"] + c["lateral_n"])
+            if c["n_points"] > kept[-1]["n_points"]:
+                kept[-1] = c
+            side[-1] = (side[-1][0] + here[0], side[-1][1] + here[1])
             continue
         kept.append(c)
-    kept = _label_feet(kept)
+        side.append(here)
+    kept = _label_feet(kept, np.array([w / max(n, 1) for w, n in side]))
     out = []
     for c in kept:
         if out and out[-1]["foot"] == c["foot"]:
@@ -244,8 +245,9 @@ def _sequence(cands: list) -> list:
     return out
 
 
-def _label_feet(contacts: list) -> list:
-    """Which foot made each contact: the side of the torso its points lie on, where that is
+def _label_feet(contacts: list, lat) -> list:
+    """Which foot made each contact (``lat``: the mean lateral offset of its points from the
+    torso's line, left positive): the side of the torso its points lie on, where that is
     clear, and the alternation of the feet where it is not (a runner whose feet land near the
     midline puts a foot's points either side of the torso's line). The labels minimise, over
     the sequence (dynamic programming), a cost of LATERAL_M-scaled lateral evidence against a
@@ -256,7 +258,6 @@ def _label_feet(contacts: list) -> list:
         return contacts
     td = np.array([c["touchdown"] for c in contacts])
     gaps = np.diff(td)
-    lat = np.array([c["lateral"] / max(c["lateral_n"], 1) for c in contacts])
     # Cost of calling contact i left (0) or right (1).
     emit = np.stack([np.maximum(-lat, 0.0), np.maximum(lat, 0.0)], axis=1) / LATERAL_M
     same_expected = np.zeros(n - 1, bool)
@@ -280,8 +281,7 @@ def _label_feet(contacts: list) -> list:
     for i in range(n - 1, 0, -1):
         labels.append(int(back[i, labels[-1]]))
     labels.reverse()
-    return [{**{k: v for k, v in c.items() if k not in ("lateral", "lateral_n")}, "foot": ("left", "right")[lab]}
-            for c, lab in zip(contacts, labels)]
+    return [dict(c, foot=("left", "right")[lab]) for c, lab in zip(contacts, labels)]
 
 
 def _fill_gaps(contacts: list, distance=None) -> list:
